@@ -2,6 +2,7 @@
 #![deny(missing_docs)]
 
 pub mod checkpoint;
+pub mod conv;
 pub mod device;
 pub mod geometry;
 pub mod losses;

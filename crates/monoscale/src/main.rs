@@ -1,6 +1,7 @@
 //! The `monoscale` command line: thin glue that maps arguments to library calls
 //! (shared/DESIGN.md, "Workspace"). Each subcommand lives in its own module.
 
+mod allocator;
 mod bench;
 mod data;
 mod demo;
@@ -51,6 +52,7 @@ fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
         .format_timestamp(None)
         .init();
+    allocator::keep_freed_memory();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -10,6 +10,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::resnet::{EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig};
 use super::unet::{ReflectConv3x3, UNetDecoder};
+use crate::conv::Activation;
 
 /// Configuration of [`DepthDecoder`].
 #[derive(Config, Debug)]
@@ -87,7 +88,7 @@ impl DepthDecoder {
     /// `features`: the encoder's maps of a `[B, 3, H, W]` image; returns `[B, 1, H, W]` maps.
     pub fn forward(&self, features: EncoderFeatures) -> DepthOutput {
         let x = self.body.forward(features); // [B, 32, H, W]
-        let s = sigmoid(self.head.forward(x)); // [B, 1, H, W] in (0, 1)
+        let s = sigmoid(self.head.forward(x, Activation::Identity)); // [B, 1, H, W] in (0, 1)
         let min_disp = 1.0 / self.max_depth_m;
         let max_disp = 1.0 / self.min_depth_m;
         let disparity = s.mul_scalar(max_disp - min_disp).add_scalar(min_disp); // [B, 1, H, W]

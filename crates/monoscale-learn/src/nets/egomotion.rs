@@ -9,12 +9,11 @@ use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{GroupNorm, GroupNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
-use burn::tensor::module::conv2d;
-use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
+use crate::conv::{self, Activation};
 
 /// Kernel sizes of the 7 blocks.
 const KERNELS: [usize; 7] = [7, 5, 3, 3, 3, 3, 3];
@@ -130,9 +129,7 @@ impl WsConvBlock {
     /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, ceil(H/2), ceil(W/2)]`.
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let weight = standardize_weight(self.conv.weight.val()); // [O, I, k, k]
-        let k = self.conv.kernel_size[0];
-        let options = ConvOptions::new(self.conv.stride, [k / 2, k / 2], [1, 1], 1);
-        let y = conv2d(x, weight, None, options); // [B, O, H/2, W/2]
+        let y = conv::forward_with(&self.conv, x, weight, None, Activation::Identity); // [B, O, H/2, W/2]
         relu(self.norm.forward(y))
     }
 }
@@ -201,7 +198,7 @@ impl EgomotionNet {
             1,
         ); // [B, 8, H, W]
         let x = self.blocks.iter().fold(x, |x, block| block.forward(x)); // [B, C, H/128, W/128]
-        let x = self.pose.forward(x); // [B, 6, h, w]
+        let x = conv::forward(&self.pose, x, Activation::Identity); // [B, 6, h, w]
         let pose = x.mean_dim(3).mean_dim(2); // [B, 6, 1, 1]
         Ok(pose
             .reshape([batch, POSE_DIM])

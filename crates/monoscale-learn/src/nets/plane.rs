@@ -9,6 +9,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::resnet::{EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig};
 use super::unet::{ReflectConv3x3, UNetDecoder};
+use crate::conv::Activation;
 
 /// Configuration of [`PlaneDecoder`]; its widths all come from the encoder.
 #[derive(Config, Debug)]
@@ -52,7 +53,7 @@ impl PlaneDecoder {
     /// `features`: the encoder's maps of a `[B, 3, H, W]` image; returns `[B, 1, H, W]` in (0, 1).
     pub fn forward(&self, features: EncoderFeatures) -> Tensor<4> {
         let x = self.body.forward(features); // [B, 32, H, W]
-        sigmoid(self.head.forward(x)) // [B, 1, H, W]
+        sigmoid(self.head.forward(x, Activation::Identity)) // [B, 1, H, W]
     }
 }
 

@@ -14,6 +14,7 @@ use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
+use crate::conv::{self, Activation};
 
 /// Output widths of the stem and of `layer1..4` in torchvision's resnet18.
 const RESNET18_WIDTHS: [usize; 5] = [64, 64, 128, 256, 512];
@@ -139,11 +140,11 @@ impl BasicBlock {
     /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, H / stride, W / stride]`.
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let shortcut = match &self.downsample {
-            Some((conv, bn)) => bn.forward(conv.forward(x.clone())), // [B, C_out, H/s, W/s]
+            Some((conv, bn)) => conv_bn(conv, bn, x.clone(), Activation::Identity), // [B, C_out, H/s, W/s]
             None => x.clone(),
         };
-        let y = relu(self.bn1.forward(self.conv1.forward(x))); // [B, C_out, H/s, W/s]
-        let y = self.bn2.forward(self.conv2.forward(y)); // [B, C_out, H/s, W/s]
+        let y = conv_bn(&self.conv1, &self.bn1, x, Activation::Relu); // [B, C_out, H/s, W/s]
+        let y = conv_bn(&self.conv2, &self.bn2, y, Activation::Identity); // [B, C_out, H/s, W/s]
         relu(y + shortcut)
     }
 }
@@ -182,7 +183,7 @@ impl ResNet18Encoder {
     pub fn forward(&self, image: Tensor<4>) -> Result<EncoderFeatures, NetError> {
         check_shape("image", &image, 3, self.image_height, self.image_width)?;
         let x = normalize_image(image); // [B, 3, H, W]
-        let f0 = relu(self.bn1.forward(self.conv1.forward(x))); // [B, c0, H/2, W/2]
+        let f0 = conv_bn(&self.conv1, &self.bn1, x, Activation::Relu); // [B, c0, H/2, W/2]
         let pool = MaxPoolOptions::new([3, 3])
             .with_stride([2, 2])
             .with_padding([1, 1]);
@@ -195,6 +196,30 @@ impl ResNet18Encoder {
     }
 }
 
+/// `activation(bn(conv(x)))`. When the BatchNorm uses its running statistics (no autodiff,
+/// or the layer frozen: burn's own rule in `BatchNorm::forward`) it is an affine map per
+/// channel, folded into the convolution: weight·γ/σ and bias β + (b − μ)·γ/σ with
+/// σ = √(running_var + ε), one kernel pass with the activation fused instead of three.
+///
+/// # Shapes
+/// `x`: `[B, C_in, H, W]`; returns `[B, C_out, H_out, W_out]`.
+fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
+    let batch_statistics = x.device().is_autodiff() && bn.training.val().is_enabled();
+    if batch_statistics {
+        let y = bn.forward(conv::forward(conv, x, Activation::Identity));
+        return conv::activate(y, activation);
+    }
+    let [c_out, _, _, _] = conv.weight.dims();
+    let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt(); // [C_out]
+    let weight = conv.weight.val() * scale.clone().reshape([c_out, 1, 1, 1]); // [C_out, C_in, k, k]
+    let centre = match &conv.bias {
+        Some(bias) => bias.val() - bn.running_mean.value(),
+        None => -bn.running_mean.value(),
+    }; // [C_out]
+    let bias = bn.beta.val() + centre * scale; // [C_out]
+    conv::forward_with(conv, x, weight, Some(bias), activation)
+}
+
 fn run_layer(blocks: &[BasicBlock], x: Tensor<4>) -> Tensor<4> {
     blocks.iter().fold(x, |x, block| block.forward(x))
 }
@@ -202,6 +227,40 @@ fn run_layer(blocks: &[BasicBlock], x: Tensor<4>) -> Tensor<4> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::module::RunningState;
+    use burn::tensor::Distribution;
+
+    /// The folded inference path equals burn's conv → BatchNorm (running statistics) → ReLU,
+    /// with statistics, scale and shift far from the identity.
+    #[test]
+    fn folded_batch_norm_equals_conv_then_batch_norm() {
+        let device = Device::flex();
+        let mut block = BasicBlock::new(4, 6, 2, &device);
+        let random = |n, lo, hi| Tensor::<1>::random([n], Distribution::Uniform(lo, hi), &device);
+        for bn in [
+            &mut block.bn1,
+            &mut block.bn2,
+            &mut block.downsample.as_mut().unwrap().1,
+        ] {
+            bn.running_mean = RunningState::new(random(6, -1.0, 1.0));
+            bn.running_var = RunningState::new(random(6, 0.2, 3.0));
+            bn.gamma = burn::module::Param::from_tensor(random(6, 0.5, 2.0));
+            bn.beta = burn::module::Param::from_tensor(random(6, -1.0, 1.0));
+        }
+        let x = Tensor::<4>::random([2, 4, 10, 12], Distribution::Default, &device);
+        let ours = block.forward(x.clone());
+        let (conv, bn) = block.downsample.as_ref().unwrap();
+        let shortcut = bn.forward(conv.forward(x.clone()));
+        let y = relu(block.bn1.forward(block.conv1.forward(x)));
+        let reference = relu(block.bn2.forward(block.conv2.forward(y)) + shortcut);
+        let (ours, reference): (Vec<f32>, Vec<f32>) = (
+            ours.into_data().try_to_vec().unwrap(),
+            reference.into_data().try_to_vec().unwrap(),
+        );
+        for (a, b) in ours.iter().zip(&reference) {
+            assert!((a - b).abs() < 1e-4 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
 
     #[test]
     fn config_rejects_sizes_the_decoder_cannot_pad() {

@@ -1,0 +1,182 @@
+//! The banded im2col convolution ([`super::kernels`]) as a burn backend extension: a forward
+//! op on Flex and, on `Autodiff<Flex>`, the same forward recorded with a backward step that
+//! calls the banded input- and weight-gradient kernels (instead of burn's default, which
+//! computes the weight gradient as a convolution with the output gradient as kernel).
+
+use burn::backend::TensorMetadata;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Backend, Flex, backend_extension};
+use burn::tensor::{Shape, TensorData};
+use burn_flex::FlexTensor;
+
+use super::ConvSpec;
+use super::kernels::{
+    Activation, ConvGeometry, conv2d_bias_grad, conv2d_forward, conv2d_input_grad,
+    conv2d_weight_grad,
+};
+
+/// Backends that run [`super::conv2d`] through the banded kernels.
+#[backend_extension(Flex, Autodiff)]
+pub trait BandedConvBackend: Backend {
+    /// 2-D convolution (dilation 1, one group) with the banded im2col kernels, its border
+    /// and activation as `spec` says.
+    ///
+    /// # Shapes
+    /// `x`: `[B, C_in, H, W]`, `weight`: `[C_out, C_in, k_h, k_w]`, `bias`: `[C_out]` (zeros
+    /// for a convolution without bias); returns `[B, C_out, H_out, W_out]`.
+    fn banded_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self>;
+}
+
+impl BandedConvBackend for Flex {
+    fn banded_conv2d(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        spec: ConvSpec,
+    ) -> FlexTensor {
+        let geo = geometry(&x, &weight, &spec);
+        let out = conv2d_forward(
+            &geo,
+            &f32_values(&x),
+            &f32_values(&weight),
+            Some(&f32_values(&bias)),
+            spec.activation,
+        );
+        let [out_h, out_w] = geo.output().expect("checked by conv::conv2d");
+        from_values(out, [geo.batch, geo.c_out, out_h, out_w])
+    }
+}
+
+impl<C: CheckpointStrategy> BandedConvBackend for Autodiff<Flex, C> {
+    fn banded_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self> {
+        let geo = geometry(x.primitive(), weight.primitive(), &spec);
+        let activation = spec.activation;
+        let nodes = [x.node(), weight.node(), bias.node()];
+        let out = Flex::banded_conv2d(
+            x.primitive().clone(),
+            weight.primitive().clone(),
+            bias.into_primitive(),
+            spec,
+        );
+        match BandedConvStep
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let saved = SavedInputs {
+                    x: x.into_primitive(),
+                    weight: weight.into_primitive(),
+                    activated: (activation != Activation::Identity).then(|| out.clone()),
+                    activation,
+                    geo,
+                };
+                prep.finish(saved, out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        }
+    }
+}
+
+/// What the backward step needs: the forward inputs (shared, not copied), the activated
+/// output when there is an activation to differentiate, and the geometry.
+#[derive(Debug, Clone)]
+struct SavedInputs {
+    x: FlexTensor,
+    weight: FlexTensor,
+    activated: Option<FlexTensor>,
+    activation: Activation,
+    geo: ConvGeometry,
+}
+
+/// Backward step of the banded convolution: input, weight and bias gradients for the parents
+/// that need them (a bias of zeros standing in for "no bias" is a constant, so it gets none).
+#[derive(Debug)]
+struct BandedConvStep;
+
+impl Backward<Flex, 3> for BandedConvStep {
+    type State = SavedInputs;
+
+    fn backward(self, ops: Ops<SavedInputs, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_weight, node_bias] = ops.parents;
+        let grad_tensor = grads.consume::<Flex>(&ops.node);
+        let mut grad_out = f32_values(&grad_tensor);
+        let SavedInputs {
+            x,
+            weight,
+            activated,
+            activation,
+            geo,
+        } = ops.state;
+        if let Some(activated) = &activated {
+            activation.backward_in_place(&f32_values(activated), grad_out.to_mut());
+        }
+        if let Some(node) = node_x {
+            let grad = conv2d_input_grad(&geo, &f32_values(&weight), &grad_out);
+            let [h, w] = geo.input;
+            grads.register::<Flex>(node.id, from_values(grad, [geo.batch, geo.c_in, h, w]));
+        }
+        if let Some(node) = node_weight {
+            let grad = conv2d_weight_grad(&geo, &f32_values(&x), &grad_out);
+            let [kh, kw] = geo.kernel;
+            grads.register::<Flex>(node.id, from_values(grad, [geo.c_out, geo.c_in, kh, kw]));
+        }
+        if let Some(node) = node_bias {
+            let grad = conv2d_bias_grad(&geo, &grad_out);
+            grads.register::<Flex>(node.id, from_values(grad, [geo.c_out]));
+        }
+    }
+}
+
+/// The kernels' geometry of a convolution (shapes checked by the caller, `conv::conv2d_fused`).
+fn geometry(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec) -> ConvGeometry {
+    let [batch, c_in, h, w] = dims4(&x.shape());
+    let [c_out, _, kh, kw] = dims4(&weight.shape());
+    ConvGeometry {
+        batch,
+        c_in,
+        c_out,
+        input: [h, w],
+        kernel: [kh, kw],
+        stride: spec.stride,
+        padding: spec.padding,
+        border: spec.border,
+    }
+}
+
+fn dims4(shape: &Shape) -> [usize; 4] {
+    let dims = shape.as_slice();
+    [dims[0], dims[1], dims[2], dims[3]]
+}
+
+/// The tensor's values in row-major order (borrowed from the storage when contiguous).
+fn f32_values(tensor: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+    match tensor.as_slice::<f32>() {
+        Some(values) => std::borrow::Cow::Borrowed(values),
+        None => std::borrow::Cow::Owned(
+            tensor
+                .to_contiguous()
+                .as_slice::<f32>()
+                .expect("a contiguous f32 tensor")
+                .to_vec(),
+        ),
+    }
+}
+
+fn from_values<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape))
+}

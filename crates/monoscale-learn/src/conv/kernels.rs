@@ -1,0 +1,1136 @@
+//! 2-D convolution on contiguous NCHW `f32` slices: the forward pass, the input gradient and
+//! the weight gradient, each as a matrix product over im2col columns built one band of output
+//! rows at a time.
+//!
+//! Why bands: a whole image's im2col matrix is `C_in·k_h·k_w × H_out·W_out` (70 MB for a
+//! 32-channel 3x3 layer at 192x640), so building it and multiplying it are two trips through
+//! main memory. A band of output rows keeps its columns (about 256 KiB, [`BAND_BUDGET`]) in the
+//! core's L2 cache between im2col and the matrix product, and bands are independent work
+//! items for the thread pool. The matrix products are `gemm`'s (AVX-512/AVX2 kernels chosen at
+//! run time), run single-threaded inside each band.
+//!
+//! The weight is `[C_out, C_in, k_h, k_w]`, seen as a `C_out × K` matrix with
+//! `K = C_in·k_h·k_w`; column row `(c·k_h + ky)·k_w + kx` holds input channel `c` shifted by
+//! kernel tap `(ky, kx)`, so `out = W · col` is the convolution (cross-correlation, as in
+//! PyTorch and burn).
+
+use rayon::prelude::*;
+
+/// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
+/// core's L2 cache, leaving room for the panels `gemm` packs. Measured on the nets at 192x640
+/// (2 cores, AVX-512): 128 KiB–1 MiB within 5 % of each other for training; 2 MiB and more
+/// 20–40 % slower for inference.
+const BAND_BUDGET: usize = 64 * 1024;
+
+/// Output channels up to which [`ConvGeometry::streams`].
+const STREAMED_MAX_OUT: usize = 4;
+
+/// Shape of one convolution: batch, channels, input size, kernel, stride and zero padding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Input height and width (pixels).
+    pub input: [usize; 2],
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Vertical and horizontal stride (≥ 1).
+    pub stride: [usize; 2],
+    /// Padding added on both sides of each axis.
+    pub padding: [usize; 2],
+    /// What the padding holds.
+    pub border: Border,
+}
+
+/// What the padded border of the input holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Border {
+    /// Zeros (PyTorch's and burn's convolution padding).
+    Zeros,
+    /// The input mirrored about its edge row/column, which is not repeated (PyTorch's
+    /// `ReflectionPad2d`: index −1 reads index 1). Needs padding < the input side.
+    Reflect,
+}
+
+/// Activation applied to the convolution's output inside the kernel, so the output is written
+/// once instead of once per element-wise op.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Activation {
+    /// None.
+    Identity,
+    /// `max(0, y)`.
+    Relu,
+    /// `y` for `y > 0`, else `alpha·(exp(y) − 1)` (Clevert et al. 2016).
+    Elu {
+        /// Saturation value for large negative inputs.
+        alpha: f32,
+    },
+}
+
+impl Activation {
+    /// `v ← act(v + offset)` in place: the bias and activation epilogue of one band, applied
+    /// while the band's output is still in cache.
+    fn apply(self, values: &mut [f32], offset: f32) {
+        match self {
+            Self::Identity => values.iter_mut().for_each(|v| *v += offset),
+            Self::Relu => values.iter_mut().for_each(|v| *v = (*v + offset).max(0.0)),
+            Self::Elu { alpha } => values.iter_mut().for_each(|v| {
+                let y = *v + offset;
+                *v = if y > 0.0 {
+                    y
+                } else {
+                    alpha * exp_m1_non_positive(y)
+                };
+            }),
+        }
+    }
+
+    /// Turns the gradient with respect to the activated output `y` into the gradient with
+    /// respect to the convolution's output, using only `y`: ReLU passes where `y > 0`; ELU's
+    /// derivative is 1 for `y > 0` and `alpha·exp(x) = y + alpha` elsewhere.
+    pub fn backward_in_place(self, activated: &[f32], grad: &mut [f32]) {
+        match self {
+            Self::Identity => {}
+            Self::Relu => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
+                if y <= 0.0 {
+                    *g = 0.0;
+                }
+            }),
+            Self::Elu { alpha } => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
+                if y <= 0.0 {
+                    *g *= y + alpha;
+                }
+            }),
+        }
+    }
+}
+
+impl ConvGeometry {
+    /// Output height and width, or `None` when a stride is zero, a side is empty, or the
+    /// kernel does not fit the padded input.
+    pub fn output(&self) -> Option<[usize; 2]> {
+        let side = |axis: usize| {
+            let padded = self.input[axis] + 2 * self.padding[axis];
+            let (kernel, stride) = (self.kernel[axis], self.stride[axis]);
+            let border_ok = match self.border {
+                Border::Zeros => true,
+                Border::Reflect => self.padding[axis] < self.input[axis],
+            };
+            (stride > 0 && kernel > 0 && self.input[axis] > 0 && kernel <= padded && border_ok)
+                .then(|| (padded - kernel) / stride + 1)
+        };
+        Some([side(0)?, side(1)?])
+    }
+
+    /// True when every size is non-zero and the output is non-empty.
+    pub fn is_valid(&self) -> bool {
+        self.batch > 0 && self.c_in > 0 && self.c_out > 0 && self.output().is_some()
+    }
+
+    /// True when bands are computed one im2col row at a time (axpy and dot products) rather
+    /// than as an im2col matrix and a matrix product: for a handful of output channels (the
+    /// 32 → 1 depth and mask heads) the matrix product is a matrix-vector product that
+    /// cannot amortise building and packing a `C_in·k_h·k_w`-row matrix (measured: the depth
+    /// head at 192x640 took about 30 ms that way).
+    fn streams(&self) -> bool {
+        self.c_out <= STREAMED_MAX_OUT
+    }
+
+    /// Rows of the im2col matrix: `C_in·k_h·k_w`.
+    fn col_rows(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+
+    fn input_len(&self) -> usize {
+        self.c_in * self.input[0] * self.input[1]
+    }
+
+    fn output_len(&self) -> usize {
+        let [h, w] = self.output().unwrap_or([0, 0]);
+        self.c_out * h * w
+    }
+
+    /// Output rows per band: as many as fit [`BAND_BUDGET`], and at least enough that bands
+    /// two apart never touch the same input row (the input gradient's two-phase scatter).
+    fn band_rows(&self) -> usize {
+        let [out_h, out_w] = self.output().unwrap_or([1, 1]);
+        let by_budget = BAND_BUDGET / (self.col_rows() * out_w).max(1);
+        let no_overlap = self.kernel[0].div_ceil(self.stride[0]);
+        by_budget.max(no_overlap).max(1).min(out_h)
+    }
+
+    /// The work items: `(image, first output row, end output row)` for every band.
+    fn bands(&self) -> Vec<Band> {
+        let [out_h, _] = self.output().unwrap_or([0, 0]);
+        let rows = self.band_rows();
+        (0..self.batch)
+            .flat_map(|image| {
+                (0..out_h.div_ceil(rows)).map(move |index| Band {
+                    image,
+                    index,
+                    rows: index * rows..((index + 1) * rows).min(out_h),
+                })
+            })
+            .collect()
+    }
+}
+
+/// One band of output rows of one image.
+#[derive(Debug, Clone)]
+struct Band {
+    image: usize,
+    index: usize,
+    rows: std::ops::Range<usize>,
+}
+
+/// `exp(y) − 1` for `y ≤ 0`, branch-free so the ELU loop vectorises (libm's `expm1f` is a
+/// scalar call per element). Range reduction `y = k·ln2 + r`, `|r| ≤ ln2/2`, then a degree-7
+/// Taylor polynomial of `exp(r) − 1` (truncation below 2e-8 there) and `2^k` built from the
+/// exponent bits; inputs below −87 (where `exp` underflows f32) give −1. Absolute error
+/// below 1.5e-7 over (−∞, 0] (tested against f64).
+fn exp_m1_non_positive(y: f32) -> f32 {
+    let y = y.max(-87.0);
+    let k = (y * std::f32::consts::LOG2_E).round();
+    let r = y - k * std::f32::consts::LN_2;
+    let p = r
+        * (1.0
+            + r * (1.0 / 2.0
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r / 5040.0))))));
+    // 2^k for k in [-126, 0]: the biased exponent is k + 127 ≥ 1.
+    let two_k = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    // exp(y) − 1 = 2^k·(p + 1) − 1 = 2^k·p + (2^k − 1).
+    two_k * p + (two_k - 1.0)
+}
+
+/// Forward convolution: `out[n, o] = act(bias[o] + Σ_{c,ky,kx} w[o, c, ky, kx] · x[n, c, ·, ·])`.
+///
+/// `x` is `[B, C_in, H, W]`, `weight` `[C_out, C_in, k_h, k_w]`, `bias` `[C_out]` or absent;
+/// returns `[B, C_out, H_out, W_out]`. The geometry must be valid and the slices sized to it.
+pub fn conv2d_forward(
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    activation: Activation,
+) -> Vec<f32> {
+    check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
+    check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let plane = out_h * out_w;
+    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
+    let out_ptr = SharedMut(out.as_mut_ptr());
+    let k = geo.col_rows();
+    for_each_band_chunk(geo.bands(), |bands| {
+        let mut col = Vec::new();
+        for band in bands {
+            let n = band.rows.len() * out_w;
+            let image = &x[band.image * geo.input_len()..][..geo.input_len()];
+            let band_start = band.image * geo.output_len() + band.rows.start * out_w;
+            // SAFETY: the band's output rows of image `band.image` (in every channel) are
+            // written by this band only; the offsets stay inside `out` (checked lengths).
+            let mut channels: Vec<&mut [f32]> = (0..geo.c_out)
+                .map(|channel| unsafe {
+                    std::slice::from_raw_parts_mut(
+                        out_ptr.get().add(band_start + channel * plane),
+                        n,
+                    )
+                })
+                .collect();
+            if geo.streams() {
+                forward_band_streamed(geo, image, weight, band.rows.clone(), &mut channels);
+            } else {
+                im2col(geo, image, band.rows.clone(), resize(&mut col, k * n));
+                // SAFETY: as above; `col` is this thread's own buffer.
+                unsafe {
+                    matmul(
+                        Mat::new(channels[0].as_mut_ptr(), plane, 1),
+                        false,
+                        [geo.c_out, n, k],
+                        Mat::new(weight.as_ptr().cast_mut(), k, 1),
+                        Mat::new(col.as_ptr().cast_mut(), n, 1),
+                    );
+                }
+            }
+            for (channel, values) in channels.iter_mut().enumerate() {
+                activation.apply(values, bias.map_or(0.0, |bias| bias[channel]));
+            }
+        }
+    });
+    out
+}
+
+/// Gradient of the loss with respect to the input: the transpose of [`conv2d_forward`]
+/// applied to `grad_out` (`[B, C_out, H_out, W_out]`); returns `[B, C_in, H, W]`.
+///
+/// A stride-1 convolution with more than a few output channels takes
+/// [`input_grad_as_convolution`]; the others scatter ([`input_grad_by_scatter`]).
+pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+    check_lengths(
+        geo,
+        grad_out.len(),
+        geo.batch * geo.output_len(),
+        "output gradient",
+    );
+    let fits = (0..2).all(|axis| geo.padding[axis] < geo.kernel[axis]);
+    if geo.stride == [1, 1] && fits && !geo.streams() {
+        input_grad_as_convolution(geo, weight, grad_out)
+    } else {
+        input_grad_by_scatter(geo, weight, grad_out)
+    }
+}
+
+/// The input gradient of a stride-1 convolution is itself a convolution: `grad_out` padded by
+/// `k − 1` and correlated with the weight flipped in both axes and transposed
+/// (`[C_in, C_out, k_h, k_w]`) gives the gradient with respect to the padded input. With a
+/// zero border the padding `k − 1 − p` yields the interior directly; with a reflected border the
+/// padded gradient is folded back onto the rows and columns it mirrors. This reuses the forward
+/// kernel: gathers instead of scattered additions, and no two-phase band schedule.
+fn input_grad_as_convolution(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let [kh, kw] = geo.kernel;
+    let mut flipped = vec![0.0f32; weight.len()];
+    for o in 0..geo.c_out {
+        for c in 0..geo.c_in {
+            for ky in 0..kh {
+                for kx in 0..kw {
+                    let from = ((o * geo.c_in + c) * kh + ky) * kw + kx;
+                    let to = ((c * geo.c_out + o) * kh + (kh - 1 - ky)) * kw + (kw - 1 - kx);
+                    flipped[to] = weight[from];
+                }
+            }
+        }
+    }
+    let padding = match geo.border {
+        Border::Zeros => [kh - 1 - geo.padding[0], kw - 1 - geo.padding[1]],
+        Border::Reflect => [kh - 1, kw - 1],
+    };
+    let transposed = ConvGeometry {
+        batch: geo.batch,
+        c_in: geo.c_out,
+        c_out: geo.c_in,
+        input: [out_h, out_w],
+        kernel: geo.kernel,
+        stride: [1, 1],
+        padding,
+        border: Border::Zeros,
+    };
+    let grad = conv2d_forward(&transposed, grad_out, &flipped, None, Activation::Identity);
+    match geo.border {
+        Border::Zeros => grad,
+        Border::Reflect => fold_reflected_border(geo, &grad),
+    }
+}
+
+/// Sums a gradient with respect to the reflection-padded input (`[B, C, H + 2p_h, W + 2p_w]`)
+/// into the gradient with respect to the input: each padded position adds onto the position it
+/// mirrors.
+fn fold_reflected_border(geo: &ConvGeometry, padded: &[f32]) -> Vec<f32> {
+    let [h, w] = geo.input;
+    let [ph, pw] = geo.padding;
+    let (padded_h, padded_w) = (h + 2 * ph, w + 2 * pw);
+    let mut grad = vec![0.0f32; geo.batch * geo.input_len()];
+    for (dst, src) in grad
+        .chunks_exact_mut(h * w)
+        .zip(padded.chunks_exact(padded_h * padded_w))
+    {
+        for (r, src_row) in src.chunks_exact(padded_w).enumerate() {
+            let dst_row = &mut dst[reflect(r, ph, h) * w..][..w];
+            dst_row
+                .iter_mut()
+                .zip(&src_row[pw..pw + w])
+                .for_each(|(d, s)| *d += s);
+            for j in (0..pw).chain(pw + w..padded_w) {
+                dst_row[reflect(j, pw, w)] += src_row[j];
+            }
+        }
+    }
+    grad
+}
+
+/// The input gradient by scattering: each band's columns `Wᵀ · grad_out` are added back onto
+/// the input rows they came from. Neighbouring bands share `k_h − stride` input rows, so even
+/// bands run first (in parallel), then odd bands: bands two apart never overlap
+/// ([`ConvGeometry::band_rows`]).
+fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let plane = out_h * out_w;
+    let k = geo.col_rows();
+    let mut grad_x = vec![0.0f32; geo.batch * geo.input_len()];
+    let grad_ptr = SharedMut(grad_x.as_mut_ptr());
+    let (even, odd): (Vec<Band>, Vec<Band>) = geo
+        .bands()
+        .into_iter()
+        .partition(|band| band.index % 2 == 0);
+    for phase in [even, odd] {
+        for_each_band_chunk(phase, |bands| {
+            let mut col = Vec::new();
+            for band in bands {
+                let n = band.rows.len() * out_w;
+                // SAFETY: within one phase, bands of the same image touch disjoint input rows
+                // (band_rows), and different images touch different slices.
+                let image = unsafe {
+                    std::slice::from_raw_parts_mut(
+                        grad_ptr.get().add(band.image * geo.input_len()),
+                        geo.input_len(),
+                    )
+                };
+                if geo.streams() {
+                    let grads = band_channels(geo, grad_out, band);
+                    input_grad_band_streamed(geo, weight, &grads, band.rows.clone(), image);
+                    continue;
+                }
+                let col = resize(&mut col, k * n);
+                // SAFETY: `grad_out` is read only; `col` is this thread's own buffer.
+                unsafe {
+                    let src = grad_out
+                        .as_ptr()
+                        .add(band.image * geo.output_len() + band.rows.start * out_w);
+                    matmul(
+                        Mat::new(col.as_mut_ptr(), n, 1),
+                        false,
+                        [k, n, geo.c_out],
+                        Mat::new(weight.as_ptr().cast_mut(), 1, k), // Wᵀ
+                        Mat::new(src.cast_mut(), plane, 1),
+                    );
+                }
+                col2im_add(geo, col, band.rows.clone(), image);
+            }
+        });
+    }
+    grad_x
+}
+
+/// Gradient of the loss with respect to the weight: `Σ_bands grad_out_band · col_bandᵀ`,
+/// `[C_out, C_in, k_h, k_w]`. Each thread accumulates its own copy; the copies are summed.
+pub fn conv2d_weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
+    check_lengths(
+        geo,
+        grad_out.len(),
+        geo.batch * geo.output_len(),
+        "output gradient",
+    );
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let plane = out_h * out_w;
+    let k = geo.col_rows();
+    let partials = map_band_chunks(geo.bands(), |bands| {
+        let mut grad_w = vec![0.0f32; geo.c_out * k];
+        let mut col = Vec::new();
+        for band in bands {
+            let n = band.rows.len() * out_w;
+            let image = &x[band.image * geo.input_len()..][..geo.input_len()];
+            if geo.streams() {
+                let grads = band_channels(geo, grad_out, band);
+                weight_grad_band_streamed(geo, image, &grads, band.rows.clone(), &mut grad_w);
+                continue;
+            }
+            let col = resize(&mut col, k * n);
+            im2col(geo, image, band.rows.clone(), col);
+            // SAFETY: `grad_w` and `col` are this thread's own; `grad_out` is read only.
+            unsafe {
+                let src = grad_out
+                    .as_ptr()
+                    .add(band.image * geo.output_len() + band.rows.start * out_w);
+                matmul(
+                    Mat::new(grad_w.as_mut_ptr(), k, 1),
+                    true,
+                    [geo.c_out, k, n],
+                    Mat::new(src.cast_mut(), plane, 1),
+                    Mat::new(col.as_ptr().cast_mut(), 1, n), // colᵀ
+                );
+            }
+        }
+        grad_w
+    });
+    sum_vectors(partials, geo.c_out * k)
+}
+
+/// Gradient with respect to the bias: the output gradient summed over images and pixels.
+pub fn conv2d_bias_grad(geo: &ConvGeometry, grad_out: &[f32]) -> Vec<f32> {
+    check_lengths(
+        geo,
+        grad_out.len(),
+        geo.batch * geo.output_len(),
+        "output gradient",
+    );
+    let plane = geo.output_len() / geo.c_out;
+    let mut grad_b = vec![0.0f32; geo.c_out];
+    for (index, channel) in grad_out.chunks_exact(plane).enumerate() {
+        // f64 sum: a 192x640 plane has 123k terms.
+        grad_b[index % geo.c_out] += channel.iter().map(|&v| f64::from(v)).sum::<f64>() as f32;
+    }
+    grad_b
+}
+
+/// Writes the im2col columns of output rows `rows` into `col` (`K × rows·W_out`, row-major).
+fn im2col(geo: &ConvGeometry, image: &[f32], rows: std::ops::Range<usize>, col: &mut [f32]) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let n = rows.len() * out_w;
+    for (row, dst) in col.chunks_exact_mut(n).enumerate() {
+        let (channel, ky, kx) = split_col_row(geo, row);
+        let plane = &image[channel * geo.input[0] * geo.input[1]..][..geo.input[0] * geo.input[1]];
+        for (oy, dst_row) in rows.clone().zip(dst.chunks_exact_mut(out_w)) {
+            match input_row(geo, oy, ky) {
+                Some(iy) => {
+                    let src = &plane[iy * geo.input[1]..][..geo.input[1]];
+                    gather_row(geo, kx, src, dst_row);
+                }
+                None => dst_row.fill(0.0),
+            }
+        }
+    }
+}
+
+/// Adds the columns `col` of output rows `rows` back onto the input positions they read.
+fn col2im_add(geo: &ConvGeometry, col: &[f32], rows: std::ops::Range<usize>, image: &mut [f32]) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let n = rows.len() * out_w;
+    let plane_len = geo.input[0] * geo.input[1];
+    for (row, src) in col.chunks_exact(n).enumerate() {
+        let (channel, ky, kx) = split_col_row(geo, row);
+        let plane = &mut image[channel * plane_len..][..plane_len];
+        for (oy, src_row) in rows.clone().zip(src.chunks_exact(out_w)) {
+            if let Some(iy) = input_row(geo, oy, ky) {
+                scatter_row(
+                    geo,
+                    kx,
+                    src_row,
+                    &mut plane[iy * geo.input[1]..][..geo.input[1]],
+                );
+            }
+        }
+    }
+}
+
+/// Adds one output row's column values `src` (read through kernel column `kx`) back onto the
+/// input row `dst` they were gathered from: the transpose of [`gather_row`].
+fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
+    let (first, last) = valid_columns(geo, kx);
+    let (stride, pad) = (geo.stride[1], geo.padding[1]);
+    if first < last {
+        let start = first * stride + kx - pad;
+        let targets = dst[start..].iter_mut().step_by(stride);
+        for (d, s) in targets.zip(&src[first..last]) {
+            *d += *s;
+        }
+    }
+    if geo.border == Border::Reflect {
+        for ox in (0..first).chain(last..src.len()) {
+            dst[reflect_column(geo, ox, kx)] += src[ox];
+        }
+    }
+}
+
+/// Forward of one band for a few output channels ([`ConvGeometry::streams`]): each im2col
+/// row (one input channel through one kernel tap) is gathered for one output row at a time and
+/// added, times its weight, into every output channel. `out[o]` is channel `o`'s band.
+fn forward_band_streamed(
+    geo: &ConvGeometry,
+    image: &[f32],
+    weight: &[f32],
+    rows: std::ops::Range<usize>,
+    out: &mut [&mut [f32]],
+) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let k = geo.col_rows();
+    let mut gathered = vec![0.0f32; out_w];
+    for (i, oy) in rows.enumerate() {
+        for row in 0..k {
+            let Some(src) = source_row(geo, image, oy, row) else {
+                continue; // a zero padding row adds nothing
+            };
+            gather_row(geo, split_col_row(geo, row).2, src, &mut gathered);
+            for (channel, out) in out.iter_mut().enumerate() {
+                let w = weight[channel * k + row];
+                let out = &mut out[i * out_w..][..out_w];
+                out.iter_mut().zip(&gathered).for_each(|(o, g)| *o += w * g);
+            }
+        }
+    }
+}
+
+/// Input gradient of one band for a few output channels: per im2col row and output row,
+/// `Σ_o w[o, row] · grad[o]`, scattered back onto the input row it was read from.
+fn input_grad_band_streamed(
+    geo: &ConvGeometry,
+    weight: &[f32],
+    grads: &[&[f32]],
+    rows: std::ops::Range<usize>,
+    image_grad: &mut [f32],
+) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let k = geo.col_rows();
+    let width = geo.input[1];
+    let mut column = vec![0.0f32; out_w];
+    for (i, oy) in rows.enumerate() {
+        for row in 0..k {
+            let (channel, ky, kx) = split_col_row(geo, row);
+            let Some(iy) = input_row(geo, oy, ky) else {
+                continue;
+            };
+            column.fill(0.0);
+            for (o, grad) in grads.iter().enumerate() {
+                let w = weight[o * k + row];
+                let grad = &grad[i * out_w..][..out_w];
+                column.iter_mut().zip(grad).for_each(|(c, g)| *c += w * g);
+            }
+            let plane = &mut image_grad[channel * geo.input[0] * width..];
+            scatter_row(geo, kx, &column, &mut plane[iy * width..][..width]);
+        }
+    }
+}
+
+/// Weight gradient of one band for a few output channels: `grad_w[o, row] += ⟨grad[o] row,
+/// gathered row⟩` for every output row.
+fn weight_grad_band_streamed(
+    geo: &ConvGeometry,
+    image: &[f32],
+    grads: &[&[f32]],
+    rows: std::ops::Range<usize>,
+    grad_w: &mut [f32],
+) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let k = geo.col_rows();
+    let mut gathered = vec![0.0f32; out_w];
+    for (i, oy) in rows.enumerate() {
+        for row in 0..k {
+            let Some(src) = source_row(geo, image, oy, row) else {
+                continue;
+            };
+            gather_row(geo, split_col_row(geo, row).2, src, &mut gathered);
+            for (o, grad) in grads.iter().enumerate() {
+                grad_w[o * k + row] += dot(&grad[i * out_w..][..out_w], &gathered);
+            }
+        }
+    }
+}
+
+/// The input row that im2col row `row` reads for output row `oy`, or `None` for zero padding.
+fn source_row<'a>(
+    geo: &ConvGeometry,
+    image: &'a [f32],
+    oy: usize,
+    row: usize,
+) -> Option<&'a [f32]> {
+    let (channel, ky, _) = split_col_row(geo, row);
+    let iy = input_row(geo, oy, ky)?;
+    let width = geo.input[1];
+    Some(&image[(channel * geo.input[0] + iy) * width..][..width])
+}
+
+/// The band's rows of every output channel of `grad_out` (one slice per channel).
+fn band_channels<'a>(geo: &ConvGeometry, grad_out: &'a [f32], band: &Band) -> Vec<&'a [f32]> {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let start = band.image * geo.output_len() + band.rows.start * out_w;
+    (0..geo.c_out)
+        .map(|channel| &grad_out[start + channel * out_h * out_w..][..band.rows.len() * out_w])
+        .collect()
+}
+
+/// Dot product with 16 independent partial sums, so it vectorises.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const LANES: usize = 16;
+    let mut partial = [0.0f32; LANES];
+    let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = a_chunks
+        .remainder()
+        .iter()
+        .zip(b_chunks.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in a_chunks.zip(b_chunks) {
+        for lane in 0..LANES {
+            partial[lane] += x[lane] * y[lane];
+        }
+    }
+    partial.iter().sum::<f32>() + tail
+}
+
+/// `(channel, ky, kx)` of im2col row `row`.
+fn split_col_row(geo: &ConvGeometry, row: usize) -> (usize, usize, usize) {
+    let taps = geo.kernel[0] * geo.kernel[1];
+    (
+        row / taps,
+        (row % taps) / geo.kernel[1],
+        row % geo.kernel[1],
+    )
+}
+
+/// The input row that output row `oy` reads through kernel row `ky`; `None` for a zero
+/// padding row.
+fn input_row(geo: &ConvGeometry, oy: usize, ky: usize) -> Option<usize> {
+    let padded = oy * geo.stride[0] + ky; // row in the padded input
+    match geo.border {
+        Border::Zeros => padded
+            .checked_sub(geo.padding[0])
+            .filter(|&iy| iy < geo.input[0]),
+        Border::Reflect => Some(reflect(padded, geo.padding[0], geo.input[0])),
+    }
+}
+
+/// Input column read by output column `ox` through kernel column `kx`, for a reflected border.
+fn reflect_column(geo: &ConvGeometry, ox: usize, kx: usize) -> usize {
+    reflect(ox * geo.stride[1] + kx, geo.padding[1], geo.input[1])
+}
+
+/// Index into a side of `len` of position `padded` in the reflection-padded side (`pad` extra
+/// on each end, `pad < len`): −1 → 1, len → len − 2.
+fn reflect(padded: usize, pad: usize, len: usize) -> usize {
+    if padded < pad {
+        pad - padded
+    } else if padded - pad < len {
+        padded - pad
+    } else {
+        2 * (len - 1) - (padded - pad)
+    }
+}
+
+/// The output columns `[first, last)` whose input column through kernel column `kx` lies inside
+/// the image (the others read zero padding).
+fn valid_columns(geo: &ConvGeometry, kx: usize) -> (usize, usize) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let (stride, pad, width) = (geo.stride[1], geo.padding[1], geo.input[1]);
+    // ix = ox·stride + kx − pad must satisfy 0 ≤ ix < width.
+    let first = pad.saturating_sub(kx).div_ceil(stride);
+    let last = if width + pad > kx {
+        ((width + pad - kx - 1) / stride + 1).min(out_w)
+    } else {
+        0
+    };
+    (first.min(last), last)
+}
+
+/// One output row of im2col: input row `src` read through kernel column `kx`.
+fn gather_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
+    let (first, last) = valid_columns(geo, kx);
+    let (stride, pad) = (geo.stride[1], geo.padding[1]);
+    match geo.border {
+        Border::Zeros => {
+            dst[..first].fill(0.0);
+            dst[last..].fill(0.0);
+        }
+        Border::Reflect => {
+            for ox in (0..first).chain(last..dst.len()) {
+                dst[ox] = src[reflect_column(geo, ox, kx)];
+            }
+        }
+    }
+    if first == last {
+        return;
+    }
+    let start = first * stride + kx - pad;
+    if stride == 1 {
+        dst[first..last].copy_from_slice(&src[start..start + (last - first)]);
+    } else {
+        for (d, s) in dst[first..last]
+            .iter_mut()
+            .zip(src[start..].iter().step_by(stride))
+        {
+            *d = *s;
+        }
+    }
+}
+
+/// A raw row-major-or-strided matrix operand: base pointer, row stride, column stride.
+#[derive(Clone, Copy)]
+struct Mat {
+    ptr: *mut f32,
+    row_stride: usize,
+    col_stride: usize,
+}
+
+impl Mat {
+    fn new(ptr: *mut f32, row_stride: usize, col_stride: usize) -> Self {
+        Self {
+            ptr,
+            row_stride,
+            col_stride,
+        }
+    }
+}
+
+/// `dst (m × n) = [dst +] lhs (m × k) · rhs (k × n)`, single-threaded.
+///
+/// # Safety
+/// Every operand must address `m × k`, `k × n` and `m × n` valid elements through its
+/// strides, and `dst` must not alias `lhs` or `rhs`.
+unsafe fn matmul(dst: Mat, accumulate: bool, [m, n, k]: [usize; 3], lhs: Mat, rhs: Mat) {
+    let stride = |s: usize| s as isize;
+    // SAFETY: forwarded from the caller.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.ptr,
+            stride(dst.col_stride),
+            stride(dst.row_stride),
+            accumulate,
+            lhs.ptr,
+            stride(lhs.col_stride),
+            stride(lhs.row_stride),
+            rhs.ptr,
+            stride(rhs.col_stride),
+            stride(rhs.row_stride),
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// A pointer that worker threads write through at disjoint offsets.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f32);
+
+// SAFETY: every user writes disjoint ranges (documented at each use).
+unsafe impl Send for SharedMut {}
+// SAFETY: as above.
+unsafe impl Sync for SharedMut {}
+
+impl SharedMut {
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// Runs `work` on one contiguous chunk of bands per worker thread.
+fn for_each_band_chunk(bands: Vec<Band>, work: impl Fn(&[Band]) + Sync + Send) {
+    map_band_chunks(bands, |chunk| work(chunk));
+}
+
+/// Splits `bands` into one contiguous chunk per worker thread (fewer when there are fewer
+/// bands) and maps each chunk on the pool.
+fn map_band_chunks<T: Send>(bands: Vec<Band>, work: impl Fn(&[Band]) -> T + Sync + Send) -> Vec<T> {
+    let chunk = bands
+        .len()
+        .div_ceil(rayon::current_num_threads().max(1))
+        .max(1);
+    bands.par_chunks(chunk).map(work).collect()
+}
+
+/// Element-wise sum of equally long vectors (zeros of `len` when there are none).
+fn sum_vectors(mut parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
+    let mut total = parts.pop().unwrap_or_else(|| vec![0.0; len]);
+    for part in parts {
+        for (t, p) in total.iter_mut().zip(part) {
+            *t += p;
+        }
+    }
+    total
+}
+
+/// Grows or shrinks `buffer` to `len` elements and returns it (contents are overwritten by
+/// the caller).
+fn resize(buffer: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    buffer.resize(len, 0.0);
+    &mut buffer[..len]
+}
+
+fn check_lengths(geo: &ConvGeometry, got: usize, expected: usize, what: &str) {
+    assert!(geo.is_valid(), "invalid convolution geometry {geo:?}");
+    assert_eq!(got, expected, "{what} length for {geo:?}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    /// Direct six-loop convolution in f64: the reference the banded kernels must match.
+    fn naive_forward(geo: &ConvGeometry, x: &[f32], w: &[f32], b: Option<&[f32]>) -> Vec<f64> {
+        let [oh, ow] = geo.output().unwrap();
+        let [h, wd] = geo.input;
+        let [kh, kw] = geo.kernel;
+        let mut out = vec![0.0f64; geo.batch * geo.c_out * oh * ow];
+        for n in 0..geo.batch {
+            for o in 0..geo.c_out {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let mut acc = b.map_or(0.0, |b| f64::from(b[o]));
+                        for c in 0..geo.c_in {
+                            for ky in 0..kh {
+                                for kx in 0..kw {
+                                    let iy = (oy * geo.stride[0] + ky) as isize
+                                        - geo.padding[0] as isize;
+                                    let ix = (ox * geo.stride[1] + kx) as isize
+                                        - geo.padding[1] as isize;
+                                    let (iy, ix) = match geo.border {
+                                        Border::Reflect => (mirror(iy, h), mirror(ix, wd)),
+                                        Border::Zeros => (iy, ix),
+                                    };
+                                    if iy < 0 || ix < 0 || iy >= h as isize || ix >= wd as isize {
+                                        continue;
+                                    }
+                                    let xv = x
+                                        [((n * geo.c_in + c) * h + iy as usize) * wd + ix as usize];
+                                    let wv = w[((o * geo.c_in + c) * kh + ky) * kw + kx];
+                                    acc += f64::from(xv) * f64::from(wv);
+                                }
+                            }
+                        }
+                        out[((n * geo.c_out + o) * oh + oy) * ow + ox] = acc;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Reflection of a signed index into `0..len` (written independently of `reflect`).
+    fn mirror(i: isize, len: usize) -> isize {
+        let last = len as isize - 1;
+        if i < 0 {
+            -i
+        } else if i > last {
+            2 * last - i
+        } else {
+            i
+        }
+    }
+
+    fn random(rng: &mut StdRng, len: usize) -> Vec<f32> {
+        (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+    }
+
+    fn assert_close(ours: &[f32], reference: &[f64], what: &str, geo: &ConvGeometry) {
+        assert_eq!(ours.len(), reference.len(), "{what} {geo:?}");
+        for (i, (a, b)) in ours.iter().zip(reference).enumerate() {
+            assert!(
+                (f64::from(*a) - b).abs() <= 1e-4 * b.abs().max(1.0),
+                "{what} [{i}]: {a} vs {b} for {geo:?}"
+            );
+        }
+    }
+
+    fn geometries() -> Vec<ConvGeometry> {
+        let g = |batch, c_in, c_out, input, kernel, stride, padding| ConvGeometry {
+            batch,
+            c_in,
+            c_out,
+            input,
+            kernel,
+            stride,
+            padding,
+            border: Border::Zeros,
+        };
+        let reflect = |geo: ConvGeometry| ConvGeometry {
+            border: Border::Reflect,
+            ..geo
+        };
+        vec![
+            g(2, 3, 4, [9, 11], [3, 3], [1, 1], [1, 1]),
+            g(1, 3, 5, [13, 17], [7, 7], [2, 2], [3, 3]), // ResNet stem
+            g(3, 4, 6, [8, 10], [3, 3], [2, 2], [1, 1]),
+            g(2, 5, 3, [6, 7], [1, 1], [2, 2], [0, 0]), // shortcut projection
+            g(1, 8, 2, [10, 12], [5, 5], [2, 2], [2, 2]),
+            g(2, 2, 3, [5, 6], [3, 3], [1, 1], [0, 0]), // reflection-padded decoder conv
+            g(1, 2, 2, [4, 9], [3, 2], [1, 3], [2, 0]), // uneven kernel, stride, padding
+            g(1, 2, 3, [2, 2], [3, 3], [1, 1], [1, 1]), // kernel larger than the image
+            reflect(g(2, 3, 4, [5, 7], [3, 3], [1, 1], [1, 1])), // the decoder's convs
+            reflect(g(1, 2, 3, [2, 2], [3, 3], [1, 1], [1, 1])), // smallest reflectable side
+            reflect(g(1, 3, 2, [6, 9], [5, 5], [2, 1], [2, 3])),
+            // More than STREAMED_MAX_OUT output channels: im2col + matrix product.
+            reflect(g(2, 4, 7, [6, 5], [3, 3], [1, 1], [1, 1])),
+            g(1, 3, 6, [7, 8], [3, 2], [2, 1], [1, 0]),
+            // Stride 1 and more than STREAMED_MAX_OUT: the input gradient as a convolution.
+            g(2, 3, 5, [5, 6], [3, 3], [1, 1], [1, 1]),
+            g(1, 2, 6, [5, 7], [2, 3], [1, 1], [0, 2]),
+            reflect(g(1, 2, 5, [4, 6], [3, 5], [1, 1], [1, 2])),
+        ]
+    }
+
+    #[test]
+    fn forward_matches_the_direct_convolution() {
+        let mut rng = StdRng::seed_from_u64(7);
+        for geo in geometries() {
+            let x = random(&mut rng, geo.batch * geo.input_len());
+            let w = random(&mut rng, geo.c_out * geo.col_rows());
+            let b = random(&mut rng, geo.c_out);
+            for bias in [None, Some(b.as_slice())] {
+                let ours = conv2d_forward(&geo, &x, &w, bias, Activation::Identity);
+                assert_close(&ours, &naive_forward(&geo, &x, &w, bias), "forward", &geo);
+            }
+        }
+    }
+
+    /// The gradients are checked through the adjoint identity: for the linear map
+    /// `x ↦ conv(x, w)`, `⟨g, conv(x, w)⟩ = ⟨input_grad(w, g), x⟩ = ⟨weight_grad(x, g), w⟩`,
+    /// and element-wise through unit probes of the direct convolution.
+    #[test]
+    fn gradients_are_the_adjoints_of_the_direct_convolution() {
+        let mut rng = StdRng::seed_from_u64(11);
+        for geo in geometries() {
+            let x = random(&mut rng, geo.batch * geo.input_len());
+            let w = random(&mut rng, geo.c_out * geo.col_rows());
+            let g = random(&mut rng, geo.batch * geo.output_len());
+            let dot =
+                |a: &[f64], b: &[f32]| a.iter().zip(b).map(|(p, q)| p * f64::from(*q)).sum::<f64>();
+            let grad_x = conv2d_input_grad(&geo, &w, &g);
+            let grad_w = conv2d_weight_grad(&geo, &x, &g);
+            // d⟨g, conv(x, w)⟩ / dx_i = ⟨g, conv(e_i, w)⟩.
+            let mut expected_x = Vec::with_capacity(x.len());
+            for i in 0..x.len() {
+                let mut probe = vec![0.0f32; x.len()];
+                probe[i] = 1.0;
+                expected_x.push(dot(&naive_forward(&geo, &probe, &w, None), &g));
+            }
+            assert_close(&grad_x, &expected_x, "input gradient", &geo);
+            let mut expected_w = Vec::with_capacity(w.len());
+            for i in 0..w.len() {
+                let mut probe = vec![0.0f32; w.len()];
+                probe[i] = 1.0;
+                expected_w.push(dot(&naive_forward(&geo, &x, &probe, None), &g));
+            }
+            assert_close(&grad_w, &expected_w, "weight gradient", &geo);
+            let zeros = vec![0.0f32; geo.c_out * geo.col_rows()];
+            let expected_b: Vec<f64> = (0..geo.c_out)
+                .map(|o| {
+                    let mut probe = vec![0.0f32; geo.c_out];
+                    probe[o] = 1.0;
+                    dot(&naive_forward(&geo, &x, &zeros, Some(&probe)), &g)
+                })
+                .collect();
+            assert_close(
+                &conv2d_bias_grad(&geo, &g),
+                &expected_b,
+                "bias gradient",
+                &geo,
+            );
+        }
+    }
+
+    #[test]
+    fn many_bands_give_the_same_result_as_one() {
+        // Wide enough that the band budget splits the image (several bands, both phases of the
+        // input-gradient scatter), checked against the direct convolution, for both the
+        // streamed (2 outputs) and the matrix-product (8 outputs) band strategies.
+        for c_out in [2, 8] {
+            let geo = ConvGeometry {
+                batch: 1,
+                c_in: 16,
+                c_out,
+                input: [40, 600],
+                kernel: [3, 3],
+                stride: [1, 1],
+                padding: [1, 1],
+                border: Border::Reflect,
+            };
+            assert!(geo.bands().len() > 4, "{}", geo.bands().len());
+            let mut rng = StdRng::seed_from_u64(3);
+            let x = random(&mut rng, geo.input_len());
+            let w = random(&mut rng, geo.c_out * geo.col_rows());
+            let reference = naive_forward(&geo, &x, &w, None);
+            let ours = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+            assert_close(&ours, &reference, "forward", &geo);
+            // Adjoint identities ⟨g, conv(x, w)⟩ = ⟨input_grad, x⟩ = ⟨weight_grad, w⟩.
+            let g = random(&mut rng, geo.output_len());
+            let lhs: f64 = reference
+                .iter()
+                .zip(&g)
+                .map(|(a, b)| a * f64::from(*b))
+                .sum();
+            let inner = |a: &[f32], b: &[f32]| -> f64 {
+                a.iter()
+                    .zip(b)
+                    .map(|(p, q)| f64::from(*p) * f64::from(*q))
+                    .sum()
+            };
+            let via_x = inner(&conv2d_input_grad(&geo, &w, &g), &x);
+            let via_w = inner(&conv2d_weight_grad(&geo, &x, &g), &w);
+            for rhs in [via_x, via_w] {
+                assert!((lhs - rhs).abs() < 1e-3 * lhs.abs().max(1.0), "{lhs} {rhs}");
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_geometries_are_reported_invalid() {
+        let base = geometries()[0];
+        assert!(base.is_valid());
+        assert!(
+            !ConvGeometry {
+                stride: [0, 1],
+                ..base
+            }
+            .is_valid()
+        );
+        assert!(!ConvGeometry { batch: 0, ..base }.is_valid());
+        assert!(
+            !ConvGeometry {
+                kernel: [12, 3],
+                padding: [0, 0],
+                ..base
+            }
+            .is_valid()
+        );
+        let reflect = ConvGeometry {
+            border: Border::Reflect,
+            input: [3, 3],
+            padding: [3, 3],
+            ..base
+        };
+        assert!(
+            !reflect.is_valid(),
+            "reflection padding must be smaller than the side"
+        );
+    }
+
+    #[test]
+    fn fast_exp_m1_is_accurate_on_the_non_positive_axis() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let y = -(i as f32) * 1e-3 * (1.0 + (i % 7) as f32 * 0.1); // 0 .. −340
+            let exact = f64::from(y).exp_m1();
+            worst = worst.max((f64::from(exp_m1_non_positive(y)) - exact).abs());
+        }
+        assert!(worst < 1.5e-7, "worst absolute error {worst}");
+        assert_eq!(exp_m1_non_positive(0.0), 0.0);
+        assert_eq!(exp_m1_non_positive(f32::NEG_INFINITY), -1.0);
+    }
+
+    #[test]
+    fn fused_activations_and_their_gradients_match_the_definitions() {
+        let geo = geometries()[8];
+        let mut rng = StdRng::seed_from_u64(5);
+        let x = random(&mut rng, geo.batch * geo.input_len());
+        let w = random(&mut rng, geo.c_out * geo.col_rows());
+        let plain = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+        for (activation, f) in [
+            (Activation::Relu, (|v: f32| v.max(0.0)) as fn(f32) -> f32),
+            (Activation::Elu { alpha: 0.7 }, |v: f32| {
+                if v > 0.0 { v } else { 0.7 * (v.exp() - 1.0) }
+            }),
+        ] {
+            let fused = conv2d_forward(&geo, &x, &w, None, activation);
+            for (a, p) in fused.iter().zip(&plain) {
+                assert!((a - f(*p)).abs() < 1e-6, "{activation:?}: {a} vs {}", f(*p));
+            }
+            // Chain rule from the output alone equals the central difference of f.
+            let mut grad = vec![1.0f32; fused.len()];
+            activation.backward_in_place(&fused, &mut grad);
+            for ((g, p), _) in grad.iter().zip(&plain).zip(0..) {
+                if p.abs() < 1e-3 {
+                    continue; // the kink
+                }
+                let h = 1e-3f64;
+                let fd = (f64::from(f((*p as f64 + h) as f32))
+                    - f64::from(f((*p as f64 - h) as f32)))
+                    / (2.0 * h);
+                assert!(
+                    (f64::from(*g) - fd).abs() < 1e-2,
+                    "{activation:?} at {p}: {g} vs {fd}"
+                );
+            }
+        }
+    }
+}
