@@ -16,6 +16,8 @@
 
 use rayon::prelude::*;
 
+mod winograd;
+
 /// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
 /// core's L2 cache, leaving room for the panels `gemm` packs. Measured on the nets at 192x640
 /// (2 cores, AVX-512): 128 KiB–1 MiB within 5 % of each other for training; 2 MiB and more
@@ -220,6 +222,9 @@ pub fn conv2d_forward(
 ) -> Vec<f32> {
     check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+    if winograd::applies(geo) {
+        return winograd::forward(geo, x, weight, bias, activation);
+    }
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
     let mut out = vec![0.0f32; geo.batch * geo.output_len()];
@@ -267,8 +272,9 @@ pub fn conv2d_forward(
 /// Gradient of the loss with respect to the input: the transpose of [`conv2d_forward`]
 /// applied to `grad_out` (`[B, C_out, H_out, W_out]`); returns `[B, C_in, H, W]`.
 ///
-/// A stride-1 convolution with more than a few output channels takes
-/// [`input_grad_as_convolution`]; the others scatter ([`input_grad_by_scatter`]).
+/// A stride-1 convolution takes [`input_grad_as_convolution`] (also with one output channel:
+/// the depth head's gradient then comes from a 9-deep matrix product per band instead of 288
+/// scattered rows, 4x faster at 192x640); strided ones scatter ([`input_grad_by_scatter`]).
 pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
     check_lengths(
@@ -278,7 +284,7 @@ pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
         "output gradient",
     );
     let fits = (0..2).all(|axis| geo.padding[axis] < geo.kernel[axis]);
-    if geo.stride == [1, 1] && fits && !geo.streams() {
+    if geo.stride == [1, 1] && fits {
         input_grad_as_convolution(geo, weight, grad_out)
     } else {
         input_grad_by_scatter(geo, weight, grad_out)
@@ -380,11 +386,6 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
                         geo.input_len(),
                     )
                 };
-                if geo.streams() {
-                    let grads = band_channels(geo, grad_out, band);
-                    input_grad_band_streamed(geo, weight, &grads, band.rows.clone(), image);
-                    continue;
-                }
                 let col = resize(&mut col, k * n);
                 // SAFETY: `grad_out` is read only; `col` is this thread's own buffer.
                 unsafe {
@@ -460,12 +461,31 @@ pub fn conv2d_bias_grad(geo: &ConvGeometry, grad_out: &[f32]) -> Vec<f32> {
         "output gradient",
     );
     let plane = geo.output_len() / geo.c_out;
-    let mut grad_b = vec![0.0f32; geo.c_out];
+    let mut grad_b = vec![0.0f64; geo.c_out];
     for (index, channel) in grad_out.chunks_exact(plane).enumerate() {
-        // f64 sum: a 192x640 plane has 123k terms.
-        grad_b[index % geo.c_out] += channel.iter().map(|&v| f64::from(v)).sum::<f64>() as f32;
+        grad_b[index % geo.c_out] += sum(channel);
     }
-    grad_b
+    grad_b.into_iter().map(|v| v as f32).collect()
+}
+
+/// Sum of many `f32`s: blocks of 4096 summed in 16 vectorisable `f32` lanes (about 256 terms
+/// per lane), the block sums added in `f64`, so a 192x640 plane keeps f32 accuracy.
+fn sum(values: &[f32]) -> f64 {
+    const LANES: usize = 16;
+    values
+        .chunks(4096)
+        .map(|block| {
+            let mut partial = [0.0f32; LANES];
+            let chunks = block.chunks_exact(LANES);
+            let tail: f32 = chunks.remainder().iter().sum();
+            for chunk in chunks {
+                for lane in 0..LANES {
+                    partial[lane] += chunk[lane];
+                }
+            }
+            f64::from(partial.iter().sum::<f32>() + tail)
+        })
+        .sum()
 }
 
 /// Writes the im2col columns of output rows `rows` into `col` (`K × rows·W_out`, row-major).
@@ -551,37 +571,6 @@ fn forward_band_streamed(
                 let out = &mut out[i * out_w..][..out_w];
                 out.iter_mut().zip(&gathered).for_each(|(o, g)| *o += w * g);
             }
-        }
-    }
-}
-
-/// Input gradient of one band for a few output channels: per im2col row and output row,
-/// `Σ_o w[o, row] · grad[o]`, scattered back onto the input row it was read from.
-fn input_grad_band_streamed(
-    geo: &ConvGeometry,
-    weight: &[f32],
-    grads: &[&[f32]],
-    rows: std::ops::Range<usize>,
-    image_grad: &mut [f32],
-) {
-    let [_, out_w] = geo.output().expect("valid geometry");
-    let k = geo.col_rows();
-    let width = geo.input[1];
-    let mut column = vec![0.0f32; out_w];
-    for (i, oy) in rows.enumerate() {
-        for row in 0..k {
-            let (channel, ky, kx) = split_col_row(geo, row);
-            let Some(iy) = input_row(geo, oy, ky) else {
-                continue;
-            };
-            column.fill(0.0);
-            for (o, grad) in grads.iter().enumerate() {
-                let w = weight[o * k + row];
-                let grad = &grad[i * out_w..][..out_w];
-                column.iter_mut().zip(grad).for_each(|(c, g)| *c += w * g);
-            }
-            let plane = &mut image_grad[channel * geo.input[0] * width..];
-            scatter_row(geo, kx, &column, &mut plane[iy * width..][..width]);
         }
     }
 }
@@ -946,6 +935,14 @@ mod tests {
             g(2, 3, 5, [5, 6], [3, 3], [1, 1], [1, 1]),
             g(1, 2, 6, [5, 7], [2, 3], [1, 1], [0, 2]),
             reflect(g(1, 2, 5, [4, 6], [3, 5], [1, 1], [1, 2])),
+            // 3x3 stride 1 with at least 16 inputs: Winograd F(2x2, 3x3), odd and even output
+            // sides (tiles overhanging the output), padding 0–2, both borders.
+            g(2, 16, 6, [7, 9], [3, 3], [1, 1], [1, 1]),
+            reflect(g(1, 17, 5, [5, 6], [3, 3], [1, 1], [1, 1])),
+            g(1, 16, 5, [6, 5], [3, 3], [1, 1], [0, 0]),
+            g(1, 18, 5, [4, 4], [3, 3], [1, 1], [2, 2]),
+            // … and as the input gradient of a 16-output convolution.
+            g(1, 5, 16, [6, 7], [3, 3], [1, 1], [1, 1]),
         ]
     }
 
