@@ -156,19 +156,23 @@ impl ConvGeometry {
         self.c_out * h * w
     }
 
-    /// Output rows per band: as many as fit [`BAND_BUDGET`], and at least enough that bands
-    /// two apart never touch the same input row (the input gradient's two-phase scatter).
-    fn band_rows(&self) -> usize {
+    /// Output rows per band: as many as fit [`BAND_BUDGET`], and at least `min_rows`.
+    fn band_rows(&self, min_rows: usize) -> usize {
         let [out_h, out_w] = self.output().unwrap_or([1, 1]);
         let by_budget = BAND_BUDGET / (self.col_rows() * out_w).max(1);
-        let no_overlap = self.kernel[0].div_ceil(self.stride[0]);
-        by_budget.max(no_overlap).max(1).min(out_h)
+        by_budget.max(min_rows).max(1).min(out_h)
     }
 
-    /// The work items: `(image, first output row, end output row)` for every band.
-    fn bands(&self) -> Vec<Band> {
+    /// Fewest rows per band for which bands two apart never touch the same input row (the
+    /// input gradient's two-phase scatter).
+    fn scatter_min_rows(&self) -> usize {
+        self.kernel[0].div_ceil(self.stride[0])
+    }
+
+    /// The work items, bands of at least `min_rows` output rows of every image.
+    fn bands(&self, min_rows: usize) -> Vec<Band> {
         let [out_h, _] = self.output().unwrap_or([0, 0]);
-        let rows = self.band_rows();
+        let rows = self.band_rows(min_rows);
         (0..self.batch)
             .flat_map(|image| {
                 (0..out_h.div_ceil(rows)).map(move |index| Band {
@@ -196,7 +200,10 @@ struct Band {
 /// below 1.5e-7 over (−∞, 0] (tested against f64).
 fn exp_m1_non_positive(y: f32) -> f32 {
     let y = y.max(-87.0);
-    let k = (y * std::f32::consts::LOG2_E).round();
+    // Round to nearest by adding and removing 1.5·2^23 (exact for |x| < 2^22), which
+    // vectorises where `f32::round` is a libm call.
+    const ROUNDER: f32 = 12_582_912.0;
+    let k = (y * std::f32::consts::LOG2_E + ROUNDER) - ROUNDER;
     let r = y - k * std::f32::consts::LN_2;
     let p = r
         * (1.0
@@ -230,7 +237,7 @@ pub fn conv2d_forward(
     let mut out = vec![0.0f32; geo.batch * geo.output_len()];
     let out_ptr = SharedMut(out.as_mut_ptr());
     let k = geo.col_rows();
-    for_each_band_chunk(geo.bands(), |bands| {
+    for_each_band_chunk(geo.bands(1), |bands| {
         let mut col = Vec::new();
         for band in bands {
             let n = band.rows.len() * out_w;
@@ -298,7 +305,6 @@ pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
 /// padded gradient is folded back onto the rows and columns it mirrors. This reuses the forward
 /// kernel: gathers instead of scattered additions, and no two-phase band schedule.
 fn input_grad_as_convolution(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
-    let [out_h, out_w] = geo.output().expect("valid geometry");
     let [kh, kw] = geo.kernel;
     let mut flipped = vec![0.0f32; weight.len()];
     for o in 0..geo.c_out {
@@ -312,11 +318,25 @@ fn input_grad_as_convolution(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32
             }
         }
     }
+    let transposed = transposed_geometry(geo);
+    let grad = conv2d_forward(&transposed, grad_out, &flipped, None, Activation::Identity);
+    match geo.border {
+        Border::Zeros => grad,
+        Border::Reflect => fold_reflected_border(geo, &grad),
+    }
+}
+
+/// The forward convolution that computes a stride-1 convolution's input gradient: over the
+/// output gradient, `C_out → C_in`, padded so that it yields the input (zero border) or the
+/// padded input (reflected border, folded afterwards).
+fn transposed_geometry(geo: &ConvGeometry) -> ConvGeometry {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let [kh, kw] = geo.kernel;
     let padding = match geo.border {
         Border::Zeros => [kh - 1 - geo.padding[0], kw - 1 - geo.padding[1]],
         Border::Reflect => [kh - 1, kw - 1],
     };
-    let transposed = ConvGeometry {
+    ConvGeometry {
         batch: geo.batch,
         c_in: geo.c_out,
         c_out: geo.c_in,
@@ -325,11 +345,6 @@ fn input_grad_as_convolution(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32
         stride: [1, 1],
         padding,
         border: Border::Zeros,
-    };
-    let grad = conv2d_forward(&transposed, grad_out, &flipped, None, Activation::Identity);
-    match geo.border {
-        Border::Zeros => grad,
-        Border::Reflect => fold_reflected_border(geo, &grad),
     }
 }
 
@@ -362,7 +377,7 @@ fn fold_reflected_border(geo: &ConvGeometry, padded: &[f32]) -> Vec<f32> {
 /// The input gradient by scattering: each band's columns `Wᵀ · grad_out` are added back onto
 /// the input rows they came from. Neighbouring bands share `k_h − stride` input rows, so even
 /// bands run first (in parallel), then odd bands: bands two apart never overlap
-/// ([`ConvGeometry::band_rows`]).
+/// ([`ConvGeometry::scatter_min_rows`]).
 fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
@@ -370,7 +385,7 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
     let mut grad_x = vec![0.0f32; geo.batch * geo.input_len()];
     let grad_ptr = SharedMut(grad_x.as_mut_ptr());
     let (even, odd): (Vec<Band>, Vec<Band>) = geo
-        .bands()
+        .bands(geo.scatter_min_rows())
         .into_iter()
         .partition(|band| band.index % 2 == 0);
     for phase in [even, odd] {
@@ -379,7 +394,7 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
             for band in bands {
                 let n = band.rows.len() * out_w;
                 // SAFETY: within one phase, bands of the same image touch disjoint input rows
-                // (band_rows), and different images touch different slices.
+                // (scatter_min_rows), and different images touch different slices.
                 let image = unsafe {
                     std::slice::from_raw_parts_mut(
                         grad_ptr.get().add(band.image * geo.input_len()),
@@ -417,10 +432,13 @@ pub fn conv2d_weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
         geo.batch * geo.output_len(),
         "output gradient",
     );
+    if winograd::applies(geo) {
+        return winograd::weight_grad(geo, x, grad_out);
+    }
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
     let k = geo.col_rows();
-    let partials = map_band_chunks(geo.bands(), |bands| {
+    let partials = map_band_chunks(geo.bands(1), |bands| {
         let mut grad_w = vec![0.0f32; geo.c_out * k];
         let mut col = Vec::new();
         for band in bands {
@@ -937,13 +955,30 @@ mod tests {
             reflect(g(1, 2, 5, [4, 6], [3, 5], [1, 1], [1, 2])),
             // 3x3 stride 1 with at least 16 inputs: Winograd F(2x2, 3x3), odd and even output
             // sides (tiles overhanging the output), padding 0–2, both borders.
-            g(2, 16, 6, [7, 9], [3, 3], [1, 1], [1, 1]),
-            reflect(g(1, 17, 5, [5, 6], [3, 3], [1, 1], [1, 1])),
-            g(1, 16, 5, [6, 5], [3, 3], [1, 1], [0, 0]),
-            g(1, 18, 5, [4, 4], [3, 3], [1, 1], [2, 2]),
+            g(2, 16, 6, [9, 11], [3, 3], [1, 1], [1, 1]),
+            reflect(g(1, 16, 5, [8, 10], [3, 3], [1, 1], [1, 1])),
+            g(1, 16, 5, [11, 10], [3, 3], [1, 1], [0, 0]),
+            g(1, 16, 5, [7, 7], [3, 3], [1, 1], [2, 2]),
             // … and as the input gradient of a 16-output convolution.
-            g(1, 5, 16, [6, 7], [3, 3], [1, 1], [1, 1]),
+            g(1, 5, 16, [8, 9], [3, 3], [1, 1], [1, 1]),
         ]
+    }
+
+    #[test]
+    fn the_test_geometries_reach_every_kernel() {
+        let all = geometries();
+        let winograd = all.iter().filter(|g| winograd::applies(g)).count();
+        assert_eq!(winograd, 4, "forward and weight gradient through Winograd");
+        let transposed = all
+            .iter()
+            .filter(|g| g.stride == [1, 1] && winograd::applies(&transposed_geometry(g)))
+            .count();
+        assert_eq!(transposed, 1, "an input gradient through Winograd");
+        assert!(all.iter().any(|g| g.streams()) && all.iter().any(|g| !g.streams()));
+        assert!(
+            all.iter().any(|g| g.stride != [1, 1] && !g.streams()),
+            "scatter path"
+        );
     }
 
     #[test]
@@ -1022,7 +1057,8 @@ mod tests {
                 padding: [1, 1],
                 border: Border::Reflect,
             };
-            assert!(geo.bands().len() > 4, "{}", geo.bands().len());
+            let bands = geo.bands(geo.scatter_min_rows()).len();
+            assert!(bands > 4, "{bands}");
             let mut rng = StdRng::seed_from_u64(3);
             let x = random(&mut rng, geo.input_len());
             let w = random(&mut rng, geo.c_out * geo.col_rows());

@@ -10,8 +10,8 @@
 //! kept near the size of the L2 cache.
 
 use super::{
-    Activation, Band, Border, ConvGeometry, Mat, SharedMut, for_each_band_chunk, matmul, reflect,
-    resize,
+    Activation, Band, Border, ConvGeometry, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
+    matmul, reflect, resize, sum_vectors,
 };
 
 /// Points of the 4x4 transformed tile (ξ = 4i + j).
@@ -54,16 +54,7 @@ pub(super) fn forward(
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let tiles = [out_h.div_ceil(2), out_w.div_ceil(2)];
     let filters = transform_filters(geo, weight); // [16][C_out][C_in]
-    let rows_per_band = (TILE_BUDGET / (POINTS * geo.c_in * tiles[1]).max(1)).clamp(1, tiles[0]);
-    let bands: Vec<Band> = (0..geo.batch)
-        .flat_map(|image| {
-            (0..tiles[0].div_ceil(rows_per_band)).map(move |index| Band {
-                image,
-                index,
-                rows: index * rows_per_band..((index + 1) * rows_per_band).min(tiles[0]),
-            })
-        })
-        .collect();
+    let bands = tile_bands(geo, tiles);
     let plane = out_h * out_w;
     let mut out = vec![0.0f32; geo.batch * geo.c_out * plane];
     let out_ptr = SharedMut(out.as_mut_ptr());
@@ -111,6 +102,128 @@ pub(super) fn forward(
         }
     });
     out
+}
+
+/// Bands of tile rows (`Band::rows` counts tile rows) whose transformed input stays within
+/// [`TILE_BUDGET`].
+fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2]) -> Vec<Band> {
+    let rows_per_band = (TILE_BUDGET / (POINTS * geo.c_in * tiles[1]).max(1)).clamp(1, tiles[0]);
+    (0..geo.batch)
+        .flat_map(|image| {
+            (0..tiles[0].div_ceil(rows_per_band)).map(move |index| Band {
+                image,
+                index,
+                rows: index * rows_per_band..((index + 1) * rows_per_band).min(tiles[0]),
+            })
+        })
+        .collect()
+}
+
+/// The weight gradient (same contract as `conv2d_weight_grad`) through the same transforms.
+/// With `y = Aᵀ[(G g Gᵀ) ⊙ (Bᵀ d B)]A` per tile, the gradient of `⟨δy, y⟩` with respect to a
+/// filter `g` is `Gᵀ [(A δy Aᵀ) ⊙ (Bᵀ d B)] G`; summed over tiles, the sum stays inside:
+/// 16 matrix products `Σ_tiles (A δy Aᵀ)_ξ[o] · (Bᵀ d B)_ξ[c]` accumulated per thread, then
+/// one `Gᵀ · G` per filter at the end.
+pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let tiles = [out_h.div_ceil(2), out_w.div_ceil(2)];
+    let input_len = geo.c_in * geo.input[0] * geo.input[1];
+    let grad_len = geo.c_out * out_h * out_w;
+    let (c_out, c_in) = (geo.c_out, geo.c_in);
+    let partials = map_band_chunks(tile_bands(geo, tiles), |bands| {
+        let mut sums = vec![0.0f32; POINTS * c_out * c_in];
+        let (mut inputs, mut grads, mut rows) = (Vec::new(), Vec::new(), Vec::new());
+        for band in bands {
+            let p = band.rows.len() * tiles[1];
+            let image = &x[band.image * input_len..][..input_len];
+            let inputs = resize(&mut inputs, POINTS * c_in * p);
+            transform_inputs(geo, image, band.rows.clone(), tiles[1], inputs, &mut rows);
+            let grad = &grad_out[band.image * grad_len..][..grad_len];
+            let grads = resize(&mut grads, POINTS * c_out * p);
+            transform_grads(geo, grad, band.rows.clone(), tiles[1], grads);
+            for point in 0..POINTS {
+                // SAFETY: `sums` holds `C_out × C_in`, `grads` `C_out × p` and `inputs`
+                // `C_in × p` (read transposed) values at these offsets; all are this thread's.
+                unsafe {
+                    matmul(
+                        Mat::new(sums[point * c_out * c_in..].as_mut_ptr(), c_in, 1),
+                        true,
+                        [c_out, c_in, p],
+                        Mat::new(grads[point * c_out * p..].as_ptr().cast_mut(), p, 1),
+                        Mat::new(inputs[point * c_in * p..].as_ptr().cast_mut(), 1, p),
+                    );
+                }
+            }
+        }
+        sums
+    });
+    let sums = sum_vectors(partials, POINTS * c_out * c_in);
+    // Gᵀ M G per filter, Gᵀ = [[1, ½, ½, 0], [0, ½, −½, 0], [0, ½, ½, 1]].
+    let reduce =
+        |[m0, m1, m2, m3]: [f32; 4]| [m0 + 0.5 * (m1 + m2), 0.5 * (m1 - m2), 0.5 * (m1 + m2) + m3];
+    let mut grad_w = vec![0.0f32; c_out * c_in * 9];
+    for o in 0..c_out {
+        for c in 0..c_in {
+            let m = |i: usize, j: usize| sums[((4 * i + j) * c_out + o) * c_in + c];
+            let rows: [[f32; 3]; 4] =
+                std::array::from_fn(|i| reduce([m(i, 0), m(i, 1), m(i, 2), m(i, 3)]));
+            for col in 0..3 {
+                let column = reduce([rows[0][col], rows[1][col], rows[2][col], rows[3][col]]);
+                for (row, value) in column.into_iter().enumerate() {
+                    grad_w[(o * c_in + c) * 9 + row * 3 + col] = value;
+                }
+            }
+        }
+    }
+    grad_w
+}
+
+/// `A δy Aᵀ` for every 2x2 tile of the output gradient in tile rows `tile_rows` and every
+/// output channel, `A = [[1, 0], [1, 1], [1, −1], [0, −1]]`, into `grads[ξ][o][p]`; positions
+/// past the output (tiles overhanging an odd side) count as zero.
+fn transform_grads(
+    geo: &ConvGeometry,
+    grad: &[f32],
+    tile_rows: std::ops::Range<usize>,
+    tiles_w: usize,
+    grads: &mut [f32],
+) {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let p = tile_rows.len() * tiles_w;
+    let span = 2 * tiles_w;
+    let mut rows = vec![0.0f32; 2 * span];
+    for (band_row, ty) in tile_rows.enumerate() {
+        for channel in 0..geo.c_out {
+            let plane = &grad[channel * out_h * out_w..][..out_h * out_w];
+            for (a, row) in rows.chunks_exact_mut(span).enumerate() {
+                row.fill(0.0);
+                let y = 2 * ty + a;
+                if y < out_h {
+                    row[..out_w].copy_from_slice(&plane[y * out_w..][..out_w]);
+                }
+            }
+            let (y0, y1) = rows.split_at(span);
+            let first_tile = band_row * tiles_w;
+            for i in 0..4 {
+                // A on the rows: y0, y0 + y1, y0 − y1, −y1; then Aᵀ on the columns.
+                let row = |col: usize| match i {
+                    0 => y0[col],
+                    1 => y0[col] + y1[col],
+                    2 => y0[col] - y1[col],
+                    _ => -y1[col],
+                };
+                let start = |j: usize| ((4 * i + j) * geo.c_out + channel) * p + first_tile;
+                let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
+                for tx in 0..tiles_w {
+                    let (a, b) = (row(2 * tx), row(2 * tx + 1));
+                    grads[s0 + tx] = a;
+                    grads[s1 + tx] = a + b;
+                    grads[s2 + tx] = a - b;
+                    grads[s3 + tx] = -b;
+                }
+            }
+        }
+    }
 }
 
 /// `G g Gᵀ` for every filter, `G = [[1, 0, 0], [½, ½, ½], [½, −½, ½], [0, 0, 1]]`, laid out
