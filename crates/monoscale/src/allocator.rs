@@ -6,7 +6,8 @@
 //! process keeps mapping fresh pages (a page fault per 4 KiB) and unmapping them (a TLB
 //! shootdown across the thread pool each time). Measured with `monoscale bench nets` on the
 //! 2-core CI machine: training step 2.30 s → 1.96 s, inference unchanged. The cost is that
-//! freed memory stays with the process until it exits (peak memory does not grow).
+//! freed memory stays with the process until it exits, and without `mmap` a fragmented heap
+//! can hold more resident memory than the peak in use.
 
 /// Makes glibc's malloc serve large blocks from its heap and never trim it. A no-op on other
 /// C libraries and systems.

@@ -51,7 +51,7 @@ impl BandedConvBackend for Flex {
             Some(&f32_values(&bias)),
             spec.activation,
         );
-        let [out_h, out_w] = geo.output().expect("checked by conv::conv2d");
+        let [out_h, out_w] = geo.output().expect("checked by conv::conv2d_fused");
         from_values(out, [geo.batch, geo.c_out, out_h, out_w])
     }
 }

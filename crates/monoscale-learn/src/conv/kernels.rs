@@ -2,7 +2,7 @@
 //! the weight gradient, each as a matrix product over im2col columns built one band of output
 //! rows at a time.
 //!
-//! Why bands: a whole image's im2col matrix is `C_in·k_h·k_w × H_out·W_out` (70 MB for a
+//! Why bands: a whole image's im2col matrix is `C_in·k_h·k_w × H_out·W_out` (141 MB for a
 //! 32-channel 3x3 layer at 192x640), so building it and multiplying it are two trips through
 //! main memory. A band of output rows keeps its columns (about 256 KiB, [`BAND_BUDGET`]) in the
 //! core's L2 cache between im2col and the matrix product, and bands are independent work
@@ -24,7 +24,7 @@ mod winograd;
 /// 20–40 % slower for inference.
 const BAND_BUDGET: usize = 64 * 1024;
 
-/// Output channels up to which [`ConvGeometry::streams`].
+/// Output channels up to which bands are streamed ([`ConvGeometry::streams`]).
 const STREAMED_MAX_OUT: usize = 4;
 
 /// Shape of one convolution: batch, channels, input size, kernel, stride and zero padding.
@@ -66,7 +66,9 @@ pub enum Activation {
     Identity,
     /// `max(0, y)`.
     Relu,
-    /// `y` for `y > 0`, else `alpha·(exp(y) − 1)` (Clevert et al. 2016).
+    /// `y` for `y > 0`, else `alpha·(exp(y) − 1)` (Clevert et al. 2016); fused only for a
+    /// finite `alpha > 0` (the backward recovers the derivative from the output, which needs
+    /// the two branches' outputs to have different signs).
     Elu {
         /// Saturation value for large negative inputs.
         alpha: f32,
@@ -74,12 +76,24 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// True when the kernels can apply it (and differentiate it from its output).
+    pub fn is_fusable(self) -> bool {
+        match self {
+            Self::Identity | Self::Relu => true,
+            Self::Elu { alpha } => alpha.is_finite() && alpha > 0.0,
+        }
+    }
+
     /// `v ← act(v + offset)` in place: the bias and activation epilogue of one band, applied
     /// while the band's output is still in cache.
     fn apply(self, values: &mut [f32], offset: f32) {
         match self {
             Self::Identity => values.iter_mut().for_each(|v| *v += offset),
-            Self::Relu => values.iter_mut().for_each(|v| *v = (*v + offset).max(0.0)),
+            // Written so that a NaN passes through (`f32::max` would turn it into 0).
+            Self::Relu => values.iter_mut().for_each(|v| {
+                let y = *v + offset;
+                *v = if y < 0.0 { 0.0 } else { y };
+            }),
             Self::Elu { alpha } => values.iter_mut().for_each(|v| {
                 let y = *v + offset;
                 *v = if y > 0.0 {
@@ -164,25 +178,42 @@ impl ConvGeometry {
     }
 
     /// Fewest rows per band for which bands two apart never touch the same input row (the
-    /// input gradient's two-phase scatter).
+    /// input gradient's two-phase scatter, which runs on zero borders only): a band of `R`
+    /// rows starting at output row `r` reads input rows `r·s − p .. (r + R − 1)·s − p + k`,
+    /// and the band two later starts at `(r + 2R)·s − p`, past that end when `R·s ≥ k − s`.
     fn scatter_min_rows(&self) -> usize {
         self.kernel[0].div_ceil(self.stride[0])
+    }
+
+    /// The input rows (inside the image) that output rows `rows` read.
+    fn input_rows_of(&self, rows: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        let first = (rows.start * self.stride[0]).saturating_sub(self.padding[0]);
+        let end = ((rows.end - 1) * self.stride[0] + self.kernel[0])
+            .saturating_sub(self.padding[0])
+            .min(self.input[0]);
+        first.min(end)..end
     }
 
     /// The work items, bands of at least `min_rows` output rows of every image.
     fn bands(&self, min_rows: usize) -> Vec<Band> {
         let [out_h, _] = self.output().unwrap_or([0, 0]);
-        let rows = self.band_rows(min_rows);
-        (0..self.batch)
-            .flat_map(|image| {
-                (0..out_h.div_ceil(rows)).map(move |index| Band {
-                    image,
-                    index,
-                    rows: index * rows..((index + 1) * rows).min(out_h),
-                })
-            })
-            .collect()
+        split_into_bands(self.batch, out_h, self.band_rows(min_rows))
     }
+}
+
+/// Bands of `rows_per_band` rows (the last one shorter) covering `rows` rows of each of `batch`
+/// images.
+fn split_into_bands(batch: usize, rows: usize, rows_per_band: usize) -> Vec<Band> {
+    let rows_per_band = rows_per_band.max(1);
+    (0..batch)
+        .flat_map(|image| {
+            (0..rows.div_ceil(rows_per_band)).map(move |index| Band {
+                image,
+                index,
+                rows: index * rows_per_band..((index + 1) * rows_per_band).min(rows),
+            })
+        })
+        .collect()
 }
 
 /// One band of output rows of one image.
@@ -199,7 +230,8 @@ struct Band {
 /// exponent bits; inputs below −87 (where `exp` underflows f32) give −1. Absolute error
 /// below 1.5e-7 over (−∞, 0] (tested against f64).
 fn exp_m1_non_positive(y: f32) -> f32 {
-    let y = y.max(-87.0);
+    // Not `y.max(-87.0)`: that would turn a NaN into −87 and hide it.
+    let y = if y < -87.0 { -87.0 } else { y };
     // Round to nearest by adding and removing 1.5·2^23 (exact for |x| < 2^22), which
     // vectorises where `f32::round` is a libm call.
     const ROUNDER: f32 = 12_582_912.0;
@@ -229,6 +261,9 @@ pub fn conv2d_forward(
 ) -> Vec<f32> {
     check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+    if let Some(bias) = bias {
+        check_lengths(geo, bias.len(), geo.c_out, "bias");
+    }
     if winograd::applies(geo) {
         return winograd::forward(geo, x, weight, bias, activation);
     }
@@ -243,8 +278,22 @@ pub fn conv2d_forward(
             let n = band.rows.len() * out_w;
             let image = &x[band.image * geo.input_len()..][..geo.input_len()];
             let band_start = band.image * geo.output_len() + band.rows.start * out_w;
-            // SAFETY: the band's output rows of image `band.image` (in every channel) are
-            // written by this band only; the offsets stay inside `out` (checked lengths).
+            if !geo.streams() {
+                im2col(geo, image, band.rows.clone(), resize(&mut col, k * n));
+                // SAFETY: the band's output rows of image `band.image` (in every channel) are
+                // written by this band only, and the `C_out × n` block at row stride `plane`
+                // stays inside `out`; `col` is this thread's own buffer.
+                unsafe {
+                    matmul(
+                        Mat::new(out_ptr.get().add(band_start), plane, 1),
+                        false,
+                        [geo.c_out, n, k],
+                        Mat::new(weight.as_ptr().cast_mut(), k, 1),
+                        Mat::new(col.as_ptr().cast_mut(), n, 1),
+                    );
+                }
+            }
+            // SAFETY: as above; the per-channel slices are disjoint.
             let mut channels: Vec<&mut [f32]> = (0..geo.c_out)
                 .map(|channel| unsafe {
                     std::slice::from_raw_parts_mut(
@@ -255,18 +304,6 @@ pub fn conv2d_forward(
                 .collect();
             if geo.streams() {
                 forward_band_streamed(geo, image, weight, band.rows.clone(), &mut channels);
-            } else {
-                im2col(geo, image, band.rows.clone(), resize(&mut col, k * n));
-                // SAFETY: as above; `col` is this thread's own buffer.
-                unsafe {
-                    matmul(
-                        Mat::new(channels[0].as_mut_ptr(), plane, 1),
-                        false,
-                        [geo.c_out, n, k],
-                        Mat::new(weight.as_ptr().cast_mut(), k, 1),
-                        Mat::new(col.as_ptr().cast_mut(), n, 1),
-                    );
-                }
             }
             for (channel, values) in channels.iter_mut().enumerate() {
                 activation.apply(values, bias.map_or(0.0, |bias| bias[channel]));
@@ -290,9 +327,22 @@ pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
         geo.batch * geo.output_len(),
         "output gradient",
     );
-    let fits = (0..2).all(|axis| geo.padding[axis] < geo.kernel[axis]);
+    let fits =
+        geo.border == Border::Reflect || (0..2).all(|axis| geo.padding[axis] < geo.kernel[axis]);
     if geo.stride == [1, 1] && fits {
         input_grad_as_convolution(geo, weight, grad_out)
+    } else if geo.border == Border::Reflect {
+        // Scatter onto the padded image (an unpadded convolution of it), then fold the
+        // mirrored border back: the scatter itself then never writes through a reflection.
+        let [h, w] = geo.input;
+        let [ph, pw] = geo.padding;
+        let padded = ConvGeometry {
+            input: [h + 2 * ph, w + 2 * pw],
+            padding: [0, 0],
+            border: Border::Zeros,
+            ..*geo
+        };
+        fold_reflected_border(geo, &input_grad_by_scatter(&padded, weight, grad_out))
     } else {
         input_grad_by_scatter(geo, weight, grad_out)
     }
@@ -374,14 +424,16 @@ fn fold_reflected_border(geo: &ConvGeometry, padded: &[f32]) -> Vec<f32> {
     grad
 }
 
-/// The input gradient by scattering: each band's columns `Wᵀ · grad_out` are added back onto
-/// the input rows they came from. Neighbouring bands share `k_h − stride` input rows, so even
-/// bands run first (in parallel), then odd bands: bands two apart never overlap
-/// ([`ConvGeometry::scatter_min_rows`]).
+/// The input gradient by scattering (zero border only): each band's columns `Wᵀ · grad_out`
+/// are added back onto the input rows they came from. Neighbouring bands share `k_h − stride`
+/// input rows, so even bands run first (in parallel), then odd bands: bands two apart never
+/// touch the same input row ([`ConvGeometry::scatter_min_rows`]).
 fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
+    debug_assert_eq!(geo.border, Border::Zeros);
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
     let k = geo.col_rows();
+    let [h, w] = geo.input;
     let mut grad_x = vec![0.0f32; geo.batch * geo.input_len()];
     let grad_ptr = SharedMut(grad_x.as_mut_ptr());
     let (even, odd): (Vec<Band>, Vec<Band>) = geo
@@ -393,14 +445,6 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
             let mut col = Vec::new();
             for band in bands {
                 let n = band.rows.len() * out_w;
-                // SAFETY: within one phase, bands of the same image touch disjoint input rows
-                // (scatter_min_rows), and different images touch different slices.
-                let image = unsafe {
-                    std::slice::from_raw_parts_mut(
-                        grad_ptr.get().add(band.image * geo.input_len()),
-                        geo.input_len(),
-                    )
-                };
                 let col = resize(&mut col, k * n);
                 // SAFETY: `grad_out` is read only; `col` is this thread's own buffer.
                 unsafe {
@@ -415,7 +459,20 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
                         Mat::new(src.cast_mut(), plane, 1),
                     );
                 }
-                col2im_add(geo, col, band.rows.clone(), image);
+                let touched = geo.input_rows_of(band.rows.clone());
+                // SAFETY: within one phase, bands of the same image touch disjoint input rows
+                // (scatter_min_rows), so these per-channel row ranges are disjoint from every
+                // other thread's; they lie inside image `band.image` of `grad_x`.
+                let mut channels: Vec<&mut [f32]> = (0..geo.c_in)
+                    .map(|channel| unsafe {
+                        let start = band.image * geo.input_len() + channel * h * w;
+                        std::slice::from_raw_parts_mut(
+                            grad_ptr.get().add(start + touched.start * w),
+                            touched.len() * w,
+                        )
+                    })
+                    .collect();
+                col2im_add(geo, col, band.rows.clone(), touched.start, &mut channels);
             }
         });
     }
@@ -525,29 +582,32 @@ fn im2col(geo: &ConvGeometry, image: &[f32], rows: std::ops::Range<usize>, col: 
     }
 }
 
-/// Adds the columns `col` of output rows `rows` back onto the input positions they read.
-fn col2im_add(geo: &ConvGeometry, col: &[f32], rows: std::ops::Range<usize>, image: &mut [f32]) {
+/// Adds the columns `col` of output rows `rows` back onto the input positions they read;
+/// `channels[c]` holds input rows `first_row ..` of channel `c`.
+fn col2im_add(
+    geo: &ConvGeometry,
+    col: &[f32],
+    rows: std::ops::Range<usize>,
+    first_row: usize,
+    channels: &mut [&mut [f32]],
+) {
     let [_, out_w] = geo.output().expect("valid geometry");
     let n = rows.len() * out_w;
-    let plane_len = geo.input[0] * geo.input[1];
+    let width = geo.input[1];
     for (row, src) in col.chunks_exact(n).enumerate() {
         let (channel, ky, kx) = split_col_row(geo, row);
-        let plane = &mut image[channel * plane_len..][..plane_len];
         for (oy, src_row) in rows.clone().zip(src.chunks_exact(out_w)) {
             if let Some(iy) = input_row(geo, oy, ky) {
-                scatter_row(
-                    geo,
-                    kx,
-                    src_row,
-                    &mut plane[iy * geo.input[1]..][..geo.input[1]],
-                );
+                let dst = &mut channels[channel][(iy - first_row) * width..][..width];
+                scatter_row(geo, kx, src_row, dst);
             }
         }
     }
 }
 
 /// Adds one output row's column values `src` (read through kernel column `kx`) back onto the
-/// input row `dst` they were gathered from: the transpose of [`gather_row`].
+/// input row `dst` they were gathered from: the transpose of [`gather_row`] for a zero border
+/// (a reflected border is scattered on the padded image and folded, `conv2d_input_grad`).
 fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
     let (first, last) = valid_columns(geo, kx);
     let (stride, pad) = (geo.stride[1], geo.padding[1]);
@@ -556,11 +616,6 @@ fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
         let targets = dst[start..].iter_mut().step_by(stride);
         for (d, s) in targets.zip(&src[first..last]) {
             *d += *s;
-        }
-    }
-    if geo.border == Border::Reflect {
-        for ox in (0..first).chain(last..src.len()) {
-            dst[reflect_column(geo, ox, kx)] += src[ox];
         }
     }
 }
@@ -735,11 +790,12 @@ fn gather_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
     if stride == 1 {
         dst[first..last].copy_from_slice(&src[start..start + (last - first)]);
     } else {
-        for (d, s) in dst[first..last]
-            .iter_mut()
-            .zip(src[start..].iter().step_by(stride))
-        {
-            *d = *s;
+        // Indexed with the source pre-sliced to its exact extent, so the bounds checks go
+        // and the loop becomes strided vector loads (`step_by` does not vectorise).
+        let dst = &mut dst[first..last];
+        let src = &src[start..=start + (dst.len() - 1) * stride];
+        for (i, d) in dst.iter_mut().enumerate() {
+            *d = src[i * stride];
         }
     }
 }
@@ -1043,30 +1099,45 @@ mod tests {
 
     #[test]
     fn many_bands_give_the_same_result_as_one() {
-        // Wide enough that the band budget splits the image (several bands, both phases of the
-        // input-gradient scatter), checked against the direct convolution, for both the
-        // streamed (2 outputs) and the matrix-product (8 outputs) band strategies.
-        for c_out in [2, 8] {
-            let geo = ConvGeometry {
-                batch: 1,
-                c_in: 16,
-                c_out,
-                input: [40, 600],
-                kernel: [3, 3],
-                stride: [1, 1],
-                padding: [1, 1],
-                border: Border::Reflect,
-            };
+        // Tall and wide enough that the band budget splits the image into many bands, checked
+        // against the direct convolution through the adjoint identities
+        // ⟨g, conv(x, w)⟩ = ⟨input_grad, x⟩ = ⟨weight_grad, w⟩, for every input-gradient path:
+        // streamed forward (2 outputs), Winograd (stride 1, 16 inputs), and the two-phase
+        // scatter with a zero border and with a reflected one (scattered on the padded image).
+        let base = ConvGeometry {
+            batch: 2,
+            c_in: 16,
+            c_out: 8,
+            input: [40, 600],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            border: Border::Reflect,
+        };
+        let cases = [
+            ConvGeometry { c_out: 2, ..base },
+            base,
+            ConvGeometry {
+                stride: [2, 2],
+                border: Border::Zeros,
+                ..base
+            },
+            ConvGeometry {
+                stride: [2, 2],
+                padding: [2, 2],
+                ..base
+            },
+        ];
+        for geo in cases {
             let bands = geo.bands(geo.scatter_min_rows()).len();
-            assert!(bands > 4, "{bands}");
+            assert!(bands > 8, "{bands} bands for {geo:?}");
             let mut rng = StdRng::seed_from_u64(3);
-            let x = random(&mut rng, geo.input_len());
+            let x = random(&mut rng, geo.batch * geo.input_len());
             let w = random(&mut rng, geo.c_out * geo.col_rows());
             let reference = naive_forward(&geo, &x, &w, None);
             let ours = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
             assert_close(&ours, &reference, "forward", &geo);
-            // Adjoint identities ⟨g, conv(x, w)⟩ = ⟨input_grad, x⟩ = ⟨weight_grad, w⟩.
-            let g = random(&mut rng, geo.output_len());
+            let g = random(&mut rng, geo.batch * geo.output_len());
             let lhs: f64 = reference
                 .iter()
                 .zip(&g)
@@ -1081,7 +1152,10 @@ mod tests {
             let via_x = inner(&conv2d_input_grad(&geo, &w, &g), &x);
             let via_w = inner(&conv2d_weight_grad(&geo, &x, &g), &w);
             for rhs in [via_x, via_w] {
-                assert!((lhs - rhs).abs() < 1e-3 * lhs.abs().max(1.0), "{lhs} {rhs}");
+                assert!(
+                    (lhs - rhs).abs() < 1e-3 * lhs.abs().max(1.0),
+                    "{lhs} {rhs} {geo:?}"
+                );
             }
         }
     }
@@ -1116,6 +1190,21 @@ mod tests {
             !reflect.is_valid(),
             "reflection padding must be smaller than the side"
         );
+    }
+
+    #[test]
+    fn fused_activations_pass_nan_through() {
+        let geo = geometries()[0];
+        let mut x = vec![0.5f32; geo.batch * geo.input_len()];
+        x[0] = f32::NAN;
+        let w = vec![0.1f32; geo.c_out * geo.col_rows()];
+        for activation in [Activation::Relu, Activation::Elu { alpha: 1.0 }] {
+            let out = conv2d_forward(&geo, &x, &w, None, activation);
+            assert!(out[0].is_nan(), "{activation:?} hid a NaN");
+        }
+        assert!(exp_m1_non_positive(f32::NAN).is_nan());
+        assert!(!Activation::Elu { alpha: -1.0 }.is_fusable());
+        assert!(!Activation::Elu { alpha: f32::NAN }.is_fusable());
     }
 
     #[test]

@@ -16,10 +16,11 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::tensor::activation::{elu, relu};
 use burn::tensor::ops::{ConvOptions, PadMode};
-use burn::tensor::{DType, Tensor};
+use burn::tensor::{DType, Tensor, TensorData};
 
 use flex::BandedConvBackend;
-pub use kernels::{Activation, Border, ConvGeometry};
+use kernels::ConvGeometry;
+pub use kernels::{Activation, Border};
 
 /// A convolution with symmetric padding, its border and a fused activation: what
 /// [`conv2d_fused`] runs.
@@ -35,31 +36,6 @@ pub struct ConvSpec {
     pub activation: Activation,
 }
 
-/// `conv2d(x, weight, bias, options)` with the same meaning as `burn::tensor::module::conv2d`.
-///
-/// # Shapes
-/// `x`: `[B, C_in, H, W]`, `weight`: `[C_out, C_in / groups, k_h, k_w]`, `bias`: `[C_out]`;
-/// returns `[B, C_out, H_out, W_out]`.
-pub fn conv2d(
-    x: Tensor<4>,
-    weight: Tensor<4>,
-    bias: Option<Tensor<1>>,
-    options: ConvOptions<2>,
-) -> Tensor<4> {
-    let symmetric = options.padding.iter().all(|(begin, end)| begin == end);
-    if options.dilation == [1, 1] && options.groups == 1 && symmetric {
-        let spec = ConvSpec {
-            stride: options.stride,
-            padding: options.padding.map(|(begin, _)| begin),
-            border: Border::Zeros,
-            activation: Activation::Identity,
-        };
-        conv2d_fused(x, weight, bias, spec)
-    } else {
-        burn::tensor::module::conv2d(x, weight, bias, options)
-    }
-}
-
 /// `activation(conv2d(pad(x), weight, bias))` with `pad` as `spec.border` says: one kernel on
 /// Flex, padding + burn's convolution + activation elsewhere.
 ///
@@ -73,7 +49,13 @@ pub fn conv2d_fused(
     spec: ConvSpec,
 ) -> Tensor<4> {
     if runs_banded(&x, &weight, &bias, &spec) {
-        let bias = bias.unwrap_or_else(|| Tensor::zeros([weight.dims()[0]], &weight.device()));
+        let c_out = weight.dims()[0];
+        let bias = bias.unwrap_or_else(|| {
+            Tensor::from_data(
+                TensorData::new(vec![0.0f32; c_out], [c_out]),
+                &weight.device(),
+            )
+        });
         let out = <Dispatch as BandedConvBackend>::banded_conv2d(
             x.into_dispatch(),
             weight.into_dispatch(),
@@ -153,8 +135,8 @@ pub fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
     }
 }
 
-/// True when the banded kernels apply: Flex device, `f32`, and shapes that make a non-empty
-/// convolution (for a reflected border, padding smaller than each side).
+/// True when the banded kernels apply: Flex device, `f32`, a fusable activation, and shapes
+/// that make a non-empty convolution (for a reflected border, padding smaller than each side).
 fn runs_banded(
     x: &Tensor<4>,
     weight: &Tensor<4>,
@@ -178,12 +160,18 @@ fn runs_banded(
         border: spec.border,
     };
     let bias_fits = bias.as_ref().is_none_or(|b| b.dims() == [c_out]);
-    on_flex && all_f32 && w_in == c_in && bias_fits && geo.is_valid()
+    on_flex
+        && all_f32
+        && w_in == c_in
+        && bias_fits
+        && spec.activation.is_fusable()
+        && geo.is_valid()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::nn::conv::Conv2dConfig;
     use burn::tensor::activation::{elu, relu};
     use burn::tensor::{Device, Distribution};
 
@@ -242,6 +230,8 @@ mod tests {
                 },
                 false,
             ),
+            // 16 inputs and enough pixels: Winograd forward and weight gradient, fused ELU.
+            ([2, 16, 9, 10], [6, 16, 3, 3], elu_spec, true),
         ];
         for (x_shape, w_shape, spec, with_bias) in cases {
             let x = Tensor::<4>::random(x_shape, Distribution::Default, &device).require_grad();
@@ -296,8 +286,15 @@ mod tests {
         let x = Tensor::<4>::random([2, 3, 10, 14], Distribution::Default, &device);
         let w = Tensor::<4>::random([5, 3, 3, 3], Distribution::Default, &device);
         let b = Tensor::<1>::random([5], Distribution::Default, &device);
+        let spec = ConvSpec {
+            stride: [1, 2],
+            padding: [1, 0],
+            border: Border::Zeros,
+            activation: Activation::Identity,
+        };
+        assert!(runs_banded(&x, &w, &Some(b.clone()), &spec));
+        let ours = conv2d_fused(x.clone(), w.clone(), Some(b.clone()), spec);
         let options = ConvOptions::new([1, 2], [1, 0], [1, 1], 1);
-        let ours = conv2d(x.clone(), w.clone(), Some(b.clone()), options.clone());
         let burns = burn::tensor::module::conv2d(x, w, Some(b), options);
         assert_close(&values(ours), &values(burns), "values");
     }
@@ -315,15 +312,24 @@ mod tests {
         };
         // Weight for 2 input channels per group on a 4-channel input: not one group.
         assert!(!runs_banded(&x, &w, &None, &spec));
-        let grouped = ConvOptions::new([1, 1], [1, 1], [1, 1], 2);
-        let w = Tensor::<4>::ones([4, 2, 3, 3], &device);
-        assert_eq!(conv2d(x.clone(), w, None, grouped).dims(), [1, 4, 8, 8]);
-        let w = Tensor::<4>::ones([4, 4, 3, 3], &device);
-        let dilated = ConvOptions::new([1, 1], [2, 2], [2, 2], 1);
-        assert_eq!(
-            conv2d(x.clone(), w.clone(), None, dilated).dims(),
-            [1, 4, 8, 8]
-        );
+        // Grouped, dilated and `Same`-padded modules run their own forward, same values.
+        let x = Tensor::<4>::random([1, 4, 8, 8], Distribution::Default, &device);
+        let modules = [
+            Conv2dConfig::new([4, 4], [3, 3])
+                .with_groups(2)
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)),
+            Conv2dConfig::new([4, 4], [3, 3])
+                .with_dilation([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(2, 2, 2, 2)),
+            Conv2dConfig::new([4, 4], [3, 3]).with_padding(PaddingConfig2d::Same),
+        ];
+        for config in modules {
+            let module = config.init(&device);
+            let ours = forward(&module, x.clone(), Activation::Relu);
+            let burns = relu(module.forward(x.clone()));
+            assert_close(&values(ours), &values(burns), &format!("{config:?}"));
+        }
+        let w = Tensor::<4>::zeros([4, 4, 3, 3], &device);
         // A reflected border wider than the image is not a banded convolution either.
         let wide = ConvSpec {
             padding: [8, 8],

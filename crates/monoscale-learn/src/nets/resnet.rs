@@ -247,6 +247,8 @@ mod tests {
             bn.gamma = burn::module::Param::from_tensor(random(6, 0.5, 2.0));
             bn.beta = burn::module::Param::from_tensor(random(6, -1.0, 1.0));
         }
+        // A convolution with a bias too (the folding adds γ/σ·b).
+        block.conv1.bias = Some(burn::module::Param::from_tensor(random(6, -1.0, 1.0)));
         let x = Tensor::<4>::random([2, 4, 10, 12], Distribution::Default, &device);
         let ours = block.forward(x.clone());
         let (conv, bn) = block.downsample.as_ref().unwrap();

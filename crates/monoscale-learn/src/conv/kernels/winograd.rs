@@ -3,15 +3,16 @@
 //! `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`, so the channel sums become 16 matrix products of
 //! `C_out × C_in` transformed filters by `C_in × tiles` transformed inputs: 16 multiplies per
 //! tile and channel pair instead of 36 (2.25x fewer). The transforms are exact in real
-//! arithmetic and use only additions and halvings, so the f32 result stays within a few ulps
-//! of the direct sum (tested against the f64 direct convolution with the other kernels).
+//! arithmetic and use only additions and halvings; in f32 their cancellations make the result
+//! somewhat less accurate than the direct sum (within 1e-4 relative of the f64 direct
+//! convolution in the tests, like the other kernels).
 //!
 //! Work is split into bands of tile rows, like the im2col kernels, with the transformed band
 //! kept near the size of the L2 cache.
 
 use super::{
     Activation, Band, Border, ConvGeometry, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
-    matmul, reflect, resize, sum_vectors,
+    matmul, reflect, resize, split_into_bands, sum_vectors,
 };
 
 /// Points of the 4x4 transformed tile (ξ = 4i + j).
@@ -108,15 +109,7 @@ pub(super) fn forward(
 /// [`TILE_BUDGET`].
 fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2]) -> Vec<Band> {
     let rows_per_band = (TILE_BUDGET / (POINTS * geo.c_in * tiles[1]).max(1)).clamp(1, tiles[0]);
-    (0..geo.batch)
-        .flat_map(|image| {
-            (0..tiles[0].div_ceil(rows_per_band)).map(move |index| Band {
-                image,
-                index,
-                rows: index * rows_per_band..((index + 1) * rows_per_band).min(tiles[0]),
-            })
-        })
-        .collect()
+    split_into_bands(geo.batch, tiles[0], rows_per_band)
 }
 
 /// The weight gradient (same contract as `conv2d_weight_grad`) through the same transforms.
