@@ -565,6 +565,9 @@ fn sum(values: &[f32]) -> f64 {
 
 /// Writes the im2col columns of output rows `rows` into `col` (`K × rows·W_out`, row-major).
 fn im2col(geo: &ConvGeometry, image: &[f32], rows: std::ops::Range<usize>, col: &mut [f32]) {
+    if splits_columns(geo) {
+        return im2col_strided(geo, image, rows, col);
+    }
     let [_, out_w] = geo.output().expect("valid geometry");
     let n = rows.len() * out_w;
     for (row, dst) in col.chunks_exact_mut(n).enumerate() {
@@ -577,6 +580,71 @@ fn im2col(geo: &ConvGeometry, image: &[f32], rows: std::ops::Range<usize>, col: 
                     gather_row(geo, kx, src, dst_row);
                 }
                 None => dst_row.fill(0.0),
+            }
+        }
+    }
+}
+
+/// Reads per input value of the gather (`k_h·k_w / (s_h·s_w)`) from which [`im2col`] splits
+/// strided rows into column phases. Measured one after the other at batch 1: 12 (7x7 stride 2)
+/// 10–30 % faster for the egomotion input conv and within ±12 % for the ResNet stem, 6 (5x5
+/// stride 2) faster in two of three runs, 2 (3x3 stride 2) up to 1.4x slower.
+const MIN_READS_TO_SPLIT: usize = 4;
+
+/// True when [`im2col`] goes through [`im2col_strided`].
+fn splits_columns(geo: &ConvGeometry) -> bool {
+    let reads = geo.kernel[0] * geo.kernel[1] / (geo.stride[0] * geo.stride[1]).max(1);
+    geo.stride[1] > 1 && geo.border == Border::Zeros && reads >= MIN_READS_TO_SPLIT
+}
+
+/// [`im2col`] for a horizontal stride `s > 1` (zero border): the band's input rows are first
+/// split into `s` column phases (columns `q, q + s, q + 2s, …` side by side), so that every
+/// im2col row is a contiguous copy from one phase instead of a strided gather. Splitting
+/// touches each input value of the band once; the gather it replaces reads each about
+/// `k_h·k_w / s` times.
+fn im2col_strided(
+    geo: &ConvGeometry,
+    image: &[f32],
+    rows: std::ops::Range<usize>,
+    col: &mut [f32],
+) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let [h, w] = geo.input;
+    let (stride, pad) = (geo.stride[1], geo.padding[1]);
+    let phase_len = w.div_ceil(stride);
+    let touched = geo.input_rows_of(rows.clone());
+    let row_len = stride * phase_len; // one input row, phase after phase
+    let mut phases = vec![0.0f32; geo.c_in * touched.len() * row_len];
+    for channel in 0..geo.c_in {
+        for (i, iy) in touched.clone().enumerate() {
+            let src = &image[(channel * h + iy) * w..][..w];
+            let dst = &mut phases[(channel * touched.len() + i) * row_len..][..row_len];
+            for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
+                for (value, x) in phase.iter_mut().zip((q..w).step_by(stride)) {
+                    *value = src[x];
+                }
+            }
+        }
+    }
+    let n = rows.len() * out_w;
+    for (row, dst) in col.chunks_exact_mut(n).enumerate() {
+        let (channel, ky, kx) = split_col_row(geo, row);
+        let (first, last) = valid_columns(geo, kx);
+        // Input column of output column ox: ox·s + kx − pad, i.e. phase q at index ox + shift.
+        let offset = kx as isize - pad as isize;
+        let q = offset.rem_euclid(stride as isize) as usize;
+        let shift = (offset - q as isize) / stride as isize;
+        for (oy, dst_row) in rows.clone().zip(dst.chunks_exact_mut(out_w)) {
+            let Some(iy) = input_row(geo, oy, ky) else {
+                dst_row.fill(0.0);
+                continue;
+            };
+            dst_row[..first].fill(0.0);
+            dst_row[last..].fill(0.0);
+            if first < last {
+                let phase_row = (channel * touched.len() + iy - touched.start) * row_len;
+                let start = phase_row + q * phase_len + (first as isize + shift) as usize;
+                dst_row[first..last].copy_from_slice(&phases[start..start + (last - first)]);
             }
         }
     }
@@ -1035,6 +1103,10 @@ mod tests {
             all.iter().any(|g| g.stride != [1, 1] && !g.streams()),
             "scatter path"
         );
+        assert!(
+            all.iter().any(|g| splits_columns(g) && !g.streams()),
+            "column phases"
+        );
     }
 
     #[test]
@@ -1103,7 +1175,8 @@ mod tests {
         // against the direct convolution through the adjoint identities
         // ⟨g, conv(x, w)⟩ = ⟨input_grad, x⟩ = ⟨weight_grad, w⟩, for every input-gradient path:
         // streamed forward (2 outputs), Winograd (stride 1, 16 inputs), and the two-phase
-        // scatter with a zero border and with a reflected one (scattered on the padded image).
+        // scatter with a zero border and with a reflected one (scattered on the padded image),
+        // and a 7x7 stride-2 stem (im2col from column phases).
         let base = ConvGeometry {
             batch: 2,
             c_in: 16,
@@ -1127,10 +1200,17 @@ mod tests {
                 padding: [2, 2],
                 ..base
             },
+            ConvGeometry {
+                kernel: [7, 7],
+                stride: [2, 2],
+                padding: [3, 3],
+                border: Border::Zeros,
+                ..base
+            },
         ];
         for geo in cases {
             let bands = geo.bands(geo.scatter_min_rows()).len();
-            assert!(bands > 8, "{bands} bands for {geo:?}");
+            assert!(bands > 4, "{bands} bands for {geo:?}");
             let mut rng = StdRng::seed_from_u64(3);
             let x = random(&mut rng, geo.batch * geo.input_len());
             let w = random(&mut rng, geo.c_out * geo.col_rows());
