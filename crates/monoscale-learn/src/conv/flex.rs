@@ -144,18 +144,7 @@ impl Backward<Flex, 3> for BandedConvStep {
 
 /// The kernels' geometry of a convolution (shapes checked by the caller, `conv::conv2d_fused`).
 fn geometry(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec) -> ConvGeometry {
-    let [batch, c_in, h, w] = dims4(&x.shape());
-    let [c_out, _, kh, kw] = dims4(&weight.shape());
-    ConvGeometry {
-        batch,
-        c_in,
-        c_out,
-        input: [h, w],
-        kernel: [kh, kw],
-        stride: spec.stride,
-        padding: spec.padding,
-        border: spec.border,
-    }
+    super::geometry(dims4(&x.shape()), dims4(&weight.shape()), spec)
 }
 
 fn dims4(shape: &Shape) -> [usize; 4] {

@@ -194,6 +194,13 @@ impl ConvGeometry {
         first.min(end)..end
     }
 
+    /// Offset of a band's first output value (its first row in output channel 0) in the
+    /// `[B, C_out, H_out, W_out]` output.
+    fn band_start(&self, band: &Band) -> usize {
+        let [_, out_w] = self.output().unwrap_or([0, 0]);
+        band.image * self.output_len() + band.rows.start * out_w
+    }
+
     /// The work items, bands of at least `min_rows` output rows of every image.
     fn bands(&self, min_rows: usize) -> Vec<Band> {
         let [out_h, _] = self.output().unwrap_or([0, 0]);
@@ -277,7 +284,7 @@ pub fn conv2d_forward(
         for band in bands {
             let n = band.rows.len() * out_w;
             let image = &x[band.image * geo.input_len()..][..geo.input_len()];
-            let band_start = band.image * geo.output_len() + band.rows.start * out_w;
+            let band_start = geo.band_start(band);
             if !geo.streams() {
                 im2col(geo, image, band.rows.clone(), resize(&mut col, k * n));
                 // SAFETY: the band's output rows of image `band.image` (in every channel) are
@@ -448,9 +455,7 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
                 let col = resize(&mut col, k * n);
                 // SAFETY: `grad_out` is read only; `col` is this thread's own buffer.
                 unsafe {
-                    let src = grad_out
-                        .as_ptr()
-                        .add(band.image * geo.output_len() + band.rows.start * out_w);
+                    let src = grad_out.as_ptr().add(geo.band_start(band));
                     matmul(
                         Mat::new(col.as_mut_ptr(), n, 1),
                         false,
@@ -510,9 +515,7 @@ pub fn conv2d_weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
             im2col(geo, image, band.rows.clone(), col);
             // SAFETY: `grad_w` and `col` are this thread's own; `grad_out` is read only.
             unsafe {
-                let src = grad_out
-                    .as_ptr()
-                    .add(band.image * geo.output_len() + band.rows.start * out_w);
+                let src = grad_out.as_ptr().add(geo.band_start(band));
                 matmul(
                     Mat::new(grad_w.as_mut_ptr(), k, 1),
                     true,
@@ -757,7 +760,7 @@ fn source_row<'a>(
 /// The band's rows of every output channel of `grad_out` (one slice per channel).
 fn band_channels<'a>(geo: &ConvGeometry, grad_out: &'a [f32], band: &Band) -> Vec<&'a [f32]> {
     let [out_h, out_w] = geo.output().expect("valid geometry");
-    let start = band.image * geo.output_len() + band.rows.start * out_w;
+    let start = geo.band_start(band);
     (0..geo.c_out)
         .map(|channel| &grad_out[start + channel * out_h * out_w..][..band.rows.len() * out_w])
         .collect()

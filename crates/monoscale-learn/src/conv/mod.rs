@@ -135,6 +135,23 @@ pub fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
     }
 }
 
+/// The kernels' geometry of `spec` applied to an input of shape `x` (`[B, C_in, H, W]`) with
+/// a weight of shape `weight` (`[C_out, C_in, k_h, k_w]`).
+fn geometry(x: [usize; 4], weight: [usize; 4], spec: &ConvSpec) -> ConvGeometry {
+    let [batch, c_in, h, w] = x;
+    let [c_out, _, kh, kw] = weight;
+    ConvGeometry {
+        batch,
+        c_in,
+        c_out,
+        input: [h, w],
+        kernel: [kh, kw],
+        stride: spec.stride,
+        padding: spec.padding,
+        border: spec.border,
+    }
+}
+
 /// True when the banded kernels apply: Flex device, `f32`, a fusable activation, and shapes
 /// that make a non-empty convolution (for a reflected border, padding smaller than each side).
 fn runs_banded(
@@ -147,18 +164,9 @@ fn runs_banded(
     let all_f32 = x.dtype() == DType::F32
         && weight.dtype() == DType::F32
         && bias.as_ref().is_none_or(|b| b.dtype() == DType::F32);
-    let [batch, c_in, h, w] = x.dims();
-    let [c_out, w_in, kh, kw] = weight.dims();
-    let geo = ConvGeometry {
-        batch,
-        c_in,
-        c_out,
-        input: [h, w],
-        kernel: [kh, kw],
-        stride: spec.stride,
-        padding: spec.padding,
-        border: spec.border,
-    };
+    let [_, c_in, _, _] = x.dims();
+    let [c_out, w_in, _, _] = weight.dims();
+    let geo = geometry(x.dims(), weight.dims(), spec);
     let bias_fits = bias.as_ref().is_none_or(|b| b.dims() == [c_out]);
     on_flex
         && all_f32
