@@ -10,7 +10,7 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Flex, backend_extension};
-use burn::tensor::{Shape, TensorData};
+use burn::tensor::TensorData;
 use burn_flex::FlexTensor;
 
 use super::ConvSpec;
@@ -144,12 +144,7 @@ impl Backward<Flex, 3> for BandedConvStep {
 
 /// The kernels' geometry of a convolution (shapes checked by the caller, `conv::conv2d_fused`).
 fn geometry(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec) -> ConvGeometry {
-    super::geometry(dims4(&x.shape()), dims4(&weight.shape()), spec)
-}
-
-fn dims4(shape: &Shape) -> [usize; 4] {
-    let dims = shape.as_slice();
-    [dims[0], dims[1], dims[2], dims[3]]
+    super::geometry(x.shape().dims(), weight.shape().dims(), spec)
 }
 
 /// The tensor's values in row-major order (borrowed from the storage when contiguous).

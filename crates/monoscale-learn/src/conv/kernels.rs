@@ -691,9 +691,30 @@ fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
     }
 }
 
-/// Forward of one band for a few output channels ([`ConvGeometry::streams`]): each im2col
-/// row (one input channel through one kernel tap) is gathered for one output row at a time and
-/// added, times its weight, into every output channel. `out[o]` is channel `o`'s band.
+/// The streamed bands' loop ([`ConvGeometry::streams`]): for each output row `i` of the band
+/// and each im2col row `row` (one input channel through one kernel tap) that does not read
+/// zero padding, gathers that row for that output row and hands it to `visit(i, row, values)`.
+fn for_each_gathered_row(
+    geo: &ConvGeometry,
+    image: &[f32],
+    rows: std::ops::Range<usize>,
+    mut visit: impl FnMut(usize, usize, &[f32]),
+) {
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let mut gathered = vec![0.0f32; out_w];
+    for (i, oy) in rows.enumerate() {
+        for row in 0..geo.col_rows() {
+            let Some(src) = source_row(geo, image, oy, row) else {
+                continue; // a zero padding row adds nothing
+            };
+            gather_row(geo, split_col_row(geo, row).2, src, &mut gathered);
+            visit(i, row, &gathered);
+        }
+    }
+}
+
+/// Forward of one band for a few output channels: each gathered im2col row is added, times
+/// its weight, into every output channel. `out[o]` is channel `o`'s band.
 fn forward_band_streamed(
     geo: &ConvGeometry,
     image: &[f32],
@@ -703,20 +724,13 @@ fn forward_band_streamed(
 ) {
     let [_, out_w] = geo.output().expect("valid geometry");
     let k = geo.col_rows();
-    let mut gathered = vec![0.0f32; out_w];
-    for (i, oy) in rows.enumerate() {
-        for row in 0..k {
-            let Some(src) = source_row(geo, image, oy, row) else {
-                continue; // a zero padding row adds nothing
-            };
-            gather_row(geo, split_col_row(geo, row).2, src, &mut gathered);
-            for (channel, out) in out.iter_mut().enumerate() {
-                let w = weight[channel * k + row];
-                let out = &mut out[i * out_w..][..out_w];
-                out.iter_mut().zip(&gathered).for_each(|(o, g)| *o += w * g);
-            }
+    for_each_gathered_row(geo, image, rows, |i, row, gathered| {
+        for (channel, out) in out.iter_mut().enumerate() {
+            let w = weight[channel * k + row];
+            let out = &mut out[i * out_w..][..out_w];
+            out.iter_mut().zip(gathered).for_each(|(o, g)| *o += w * g);
         }
-    }
+    });
 }
 
 /// Weight gradient of one band for a few output channels: `grad_w[o, row] += ⟨grad[o] row,
@@ -730,18 +744,11 @@ fn weight_grad_band_streamed(
 ) {
     let [_, out_w] = geo.output().expect("valid geometry");
     let k = geo.col_rows();
-    let mut gathered = vec![0.0f32; out_w];
-    for (i, oy) in rows.enumerate() {
-        for row in 0..k {
-            let Some(src) = source_row(geo, image, oy, row) else {
-                continue;
-            };
-            gather_row(geo, split_col_row(geo, row).2, src, &mut gathered);
-            for (o, grad) in grads.iter().enumerate() {
-                grad_w[o * k + row] += dot(&grad[i * out_w..][..out_w], &gathered);
-            }
+    for_each_gathered_row(geo, image, rows, |i, row, gathered| {
+        for (o, grad) in grads.iter().enumerate() {
+            grad_w[o * k + row] += dot(&grad[i * out_w..][..out_w], gathered);
         }
-    }
+    });
 }
 
 /// The input row that im2col row `row` reads for output row `oy`, or `None` for zero padding.

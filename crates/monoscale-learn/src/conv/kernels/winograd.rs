@@ -58,9 +58,9 @@ pub(super) fn forward(
     let filters = transform_filters(geo, weight); // [16][C_out][C_in]
     let bands = tile_bands(geo, tiles);
     let plane = out_h * out_w;
-    let mut out = vec![0.0f32; geo.batch * geo.c_out * plane];
+    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
     let out_ptr = SharedMut(out.as_mut_ptr());
-    let input_len = geo.c_in * geo.input[0] * geo.input[1];
+    let input_len = geo.input_len();
     for_each_band_chunk(bands, |bands| {
         let (mut inputs, mut products, mut rows) = (Vec::new(), Vec::new(), Vec::new());
         for band in bands {
@@ -121,8 +121,8 @@ fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2]) -> Vec<Band> {
 pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Vec<f32> {
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let tiles = [out_h.div_ceil(2), out_w.div_ceil(2)];
-    let input_len = geo.c_in * geo.input[0] * geo.input[1];
-    let grad_len = geo.c_out * out_h * out_w;
+    let input_len = geo.input_len();
+    let grad_len = geo.output_len();
     let (c_out, c_in) = (geo.c_out, geo.c_in);
     let partials = map_band_chunks(tile_bands(geo, tiles), |bands| {
         let mut sums = vec![0.0f32; POINTS * c_out * c_in];
