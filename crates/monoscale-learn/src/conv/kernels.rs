@@ -16,6 +16,22 @@
 
 use rayon::prelude::*;
 
+/// Compiles a loop-heavy kernel function once per instruction set besides the portable
+/// baseline (AVX-512 and AVX2 + FMA on x86-64, NEON on AArch64) and calls the widest one the
+/// CPU has, detected once at run time: a portable build would otherwise vectorise these loops
+/// only 4 lanes wide (SSE2). The clones compute the same values (no fast-math), only with
+/// wider vectors.
+macro_rules! simd_kernel {
+    ($item:item) => {
+        #[multiversion::multiversion(targets(
+            "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+            "x86_64+avx2+fma",
+            "aarch64+neon",
+        ))]
+        $item
+    };
+}
+
 mod winograd;
 
 /// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
@@ -87,22 +103,7 @@ impl Activation {
     /// `v ← act(v + offset)` in place: the bias and activation epilogue of one band, applied
     /// while the band's output is still in cache.
     fn apply(self, values: &mut [f32], offset: f32) {
-        match self {
-            Self::Identity => values.iter_mut().for_each(|v| *v += offset),
-            // Written so that a NaN passes through (`f32::max` would turn it into 0).
-            Self::Relu => values.iter_mut().for_each(|v| {
-                let y = *v + offset;
-                *v = if y < 0.0 { 0.0 } else { y };
-            }),
-            Self::Elu { alpha } => values.iter_mut().for_each(|v| {
-                let y = *v + offset;
-                *v = if y > 0.0 {
-                    y
-                } else {
-                    alpha * exp_m1_non_positive(y)
-                };
-            }),
-        }
+        apply_epilogue(self, values, offset);
     }
 
     /// Turns the gradient with respect to the activated output `y` into the gradient with
@@ -120,6 +121,28 @@ impl Activation {
                 if y <= 0.0 {
                     *g *= y + alpha;
                 }
+            }),
+        }
+    }
+}
+
+simd_kernel! {
+    /// [`Activation::apply`]'s loop.
+    fn apply_epilogue(activation: Activation, values: &mut [f32], offset: f32) {
+        match activation {
+            Activation::Identity => values.iter_mut().for_each(|v| *v += offset),
+            // Written so that a NaN passes through (`f32::max` would turn it into 0).
+            Activation::Relu => values.iter_mut().for_each(|v| {
+                let y = *v + offset;
+                *v = if y < 0.0 { 0.0 } else { y };
+            }),
+            Activation::Elu { alpha } => values.iter_mut().for_each(|v| {
+                let y = *v + offset;
+                *v = if y > 0.0 {
+                    y
+                } else {
+                    alpha * exp_m1_non_positive(y)
+                };
             }),
         }
     }
@@ -235,7 +258,8 @@ struct Band {
 /// scalar call per element). Range reduction `y = k·ln2 + r`, `|r| ≤ ln2/2`, then a degree-7
 /// Taylor polynomial of `exp(r) − 1` (truncation below 2e-8 there) and `2^k` built from the
 /// exponent bits; inputs below −87 (where `exp` underflows f32) give −1. Absolute error
-/// below 1.5e-7 over (−∞, 0] (tested against f64).
+/// below 1.5e-7 over (−∞, 0] (tested against f64). Inlined into the [`simd_kernel!`] clones.
+#[inline(always)]
 fn exp_m1_non_positive(y: f32) -> f32 {
     // Not `y.max(-87.0)`: that would turn a NaN into −87 and hide it.
     let y = if y < -87.0 { -87.0 } else { y };
@@ -249,8 +273,11 @@ fn exp_m1_non_positive(y: f32) -> f32 {
             + r * (1.0 / 2.0
                 + r * (1.0 / 6.0
                     + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r / 5040.0))))));
-    // 2^k for k in [-126, 0]: the biased exponent is k + 127 ≥ 1.
-    let two_k = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    // 2^k for k in [-126, 0]: the biased exponent k + 127 ≥ 1 is read from the low mantissa
+    // bits of k + 127 + 2^23 (an exact integer-valued float), which avoids a float-to-integer
+    // conversion; the shift drops that float's own exponent bits. A NaN stays NaN through p.
+    const INTEGER_BIAS: f32 = 127.0 + 8_388_608.0;
+    let two_k = f32::from_bits((k + INTEGER_BIAS).to_bits() << 23);
     // exp(y) − 1 = 2^k·(p + 1) − 1 = 2^k·p + (2^k − 1).
     two_k * p + (two_k - 1.0)
 }
@@ -546,24 +573,26 @@ pub fn conv2d_bias_grad(geo: &ConvGeometry, grad_out: &[f32]) -> Vec<f32> {
     grad_b.into_iter().map(|v| v as f32).collect()
 }
 
-/// Sum of many `f32`s: blocks of 4096 summed in 16 vectorisable `f32` lanes (about 256 terms
-/// per lane), the block sums added in `f64`, so a 192x640 plane keeps f32 accuracy.
-fn sum(values: &[f32]) -> f64 {
-    const LANES: usize = 16;
-    values
-        .chunks(4096)
-        .map(|block| {
-            let mut partial = [0.0f32; LANES];
-            let chunks = block.chunks_exact(LANES);
-            let tail: f32 = chunks.remainder().iter().sum();
-            for chunk in chunks {
-                for lane in 0..LANES {
-                    partial[lane] += chunk[lane];
+simd_kernel! {
+    /// Sum of many `f32`s: blocks of 4096 summed in 16 vectorisable `f32` lanes (about 256 terms
+    /// per lane), the block sums added in `f64`, so a 192x640 plane keeps f32 accuracy.
+    fn sum(values: &[f32]) -> f64 {
+        const LANES: usize = 16;
+        values
+            .chunks(4096)
+            .map(|block| {
+                let mut partial = [0.0f32; LANES];
+                let chunks = block.chunks_exact(LANES);
+                let tail: f32 = chunks.remainder().iter().sum();
+                for chunk in chunks {
+                    for lane in 0..LANES {
+                        partial[lane] += chunk[lane];
+                    }
                 }
-            }
-            f64::from(partial.iter().sum::<f32>() + tail)
-        })
-        .sum()
+                f64::from(partial.iter().sum::<f32>() + tail)
+            })
+            .sum()
+    }
 }
 
 /// Writes the im2col columns of output rows `rows` into `col` (`K × rows·W_out`, row-major).
@@ -600,54 +629,56 @@ fn splits_columns(geo: &ConvGeometry) -> bool {
     geo.stride[1] > 1 && geo.border == Border::Zeros && reads >= MIN_READS_TO_SPLIT
 }
 
-/// [`im2col`] for a horizontal stride `s > 1` (zero border): the band's input rows are first
-/// split into `s` column phases (columns `q, q + s, q + 2s, …` side by side), so that every
-/// im2col row is a contiguous copy from one phase instead of a strided gather. Splitting
-/// touches each input value of the band once; the gather it replaces reads each about
-/// `k_h·k_w / s` times.
-fn im2col_strided(
-    geo: &ConvGeometry,
-    image: &[f32],
-    rows: std::ops::Range<usize>,
-    col: &mut [f32],
-) {
-    let [_, out_w] = geo.output().expect("valid geometry");
-    let [h, w] = geo.input;
-    let (stride, pad) = (geo.stride[1], geo.padding[1]);
-    let phase_len = w.div_ceil(stride);
-    let touched = geo.input_rows_of(rows.clone());
-    let row_len = stride * phase_len; // one input row, phase after phase
-    let mut phases = vec![0.0f32; geo.c_in * touched.len() * row_len];
-    for channel in 0..geo.c_in {
-        for (i, iy) in touched.clone().enumerate() {
-            let src = &image[(channel * h + iy) * w..][..w];
-            let dst = &mut phases[(channel * touched.len() + i) * row_len..][..row_len];
-            for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
-                for (value, x) in phase.iter_mut().zip((q..w).step_by(stride)) {
-                    *value = src[x];
+simd_kernel! {
+    /// [`im2col`] for a horizontal stride `s > 1` (zero border): the band's input rows are first
+    /// split into `s` column phases (columns `q, q + s, q + 2s, …` side by side), so that every
+    /// im2col row is a contiguous copy from one phase instead of a strided gather. Splitting
+    /// touches each input value of the band once; the gather it replaces reads each about
+    /// `k_h·k_w / s` times.
+    fn im2col_strided(
+        geo: &ConvGeometry,
+        image: &[f32],
+        rows: std::ops::Range<usize>,
+        col: &mut [f32],
+    ) {
+        let [_, out_w] = geo.output().expect("valid geometry");
+        let [h, w] = geo.input;
+        let (stride, pad) = (geo.stride[1], geo.padding[1]);
+        let phase_len = w.div_ceil(stride);
+        let touched = geo.input_rows_of(rows.clone());
+        let row_len = stride * phase_len; // one input row, phase after phase
+        let mut phases = vec![0.0f32; geo.c_in * touched.len() * row_len];
+        for channel in 0..geo.c_in {
+            for (i, iy) in touched.clone().enumerate() {
+                let src = &image[(channel * h + iy) * w..][..w];
+                let dst = &mut phases[(channel * touched.len() + i) * row_len..][..row_len];
+                for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
+                    for (value, x) in phase.iter_mut().zip((q..w).step_by(stride)) {
+                        *value = src[x];
+                    }
                 }
             }
         }
-    }
-    let n = rows.len() * out_w;
-    for (row, dst) in col.chunks_exact_mut(n).enumerate() {
-        let (channel, ky, kx) = split_col_row(geo, row);
-        let (first, last) = valid_columns(geo, kx);
-        // Input column of output column ox: ox·s + kx − pad, i.e. phase q at index ox + shift.
-        let offset = kx as isize - pad as isize;
-        let q = offset.rem_euclid(stride as isize) as usize;
-        let shift = (offset - q as isize) / stride as isize;
-        for (oy, dst_row) in rows.clone().zip(dst.chunks_exact_mut(out_w)) {
-            let Some(iy) = input_row(geo, oy, ky) else {
-                dst_row.fill(0.0);
-                continue;
-            };
-            dst_row[..first].fill(0.0);
-            dst_row[last..].fill(0.0);
-            if first < last {
-                let phase_row = (channel * touched.len() + iy - touched.start) * row_len;
-                let start = phase_row + q * phase_len + (first as isize + shift) as usize;
-                dst_row[first..last].copy_from_slice(&phases[start..start + (last - first)]);
+        let n = rows.len() * out_w;
+        for (row, dst) in col.chunks_exact_mut(n).enumerate() {
+            let (channel, ky, kx) = split_col_row(geo, row);
+            let (first, last) = valid_columns(geo, kx);
+            // Input column of output column ox: ox·s + kx − pad, i.e. phase q at index ox + shift.
+            let offset = kx as isize - pad as isize;
+            let q = offset.rem_euclid(stride as isize) as usize;
+            let shift = (offset - q as isize) / stride as isize;
+            for (oy, dst_row) in rows.clone().zip(dst.chunks_exact_mut(out_w)) {
+                let Some(iy) = input_row(geo, oy, ky) else {
+                    dst_row.fill(0.0);
+                    continue;
+                };
+                dst_row[..first].fill(0.0);
+                dst_row[last..].fill(0.0);
+                if first < last {
+                    let phase_row = (channel * touched.len() + iy - touched.start) * row_len;
+                    let start = phase_row + q * phase_len + (first as isize + shift) as usize;
+                    dst_row[first..last].copy_from_slice(&phases[start..start + (last - first)]);
+                }
             }
         }
     }
@@ -676,17 +707,19 @@ fn col2im_add(
     }
 }
 
-/// Adds one output row's column values `src` (read through kernel column `kx`) back onto the
-/// input row `dst` they were gathered from: the transpose of [`gather_row`] for a zero border
-/// (a reflected border is scattered on the padded image and folded, `conv2d_input_grad`).
-fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
-    let (first, last) = valid_columns(geo, kx);
-    let (stride, pad) = (geo.stride[1], geo.padding[1]);
-    if first < last {
-        let start = first * stride + kx - pad;
-        let targets = dst[start..].iter_mut().step_by(stride);
-        for (d, s) in targets.zip(&src[first..last]) {
-            *d += *s;
+simd_kernel! {
+    /// Adds one output row's column values `src` (read through kernel column `kx`) back onto the
+    /// input row `dst` they were gathered from: the transpose of [`gather_row`] for a zero border
+    /// (a reflected border is scattered on the padded image and folded, `conv2d_input_grad`).
+    fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
+        let (first, last) = valid_columns(geo, kx);
+        let (stride, pad) = (geo.stride[1], geo.padding[1]);
+        if first < last {
+            let start = first * stride + kx - pad;
+            let targets = dst[start..].iter_mut().step_by(stride);
+            for (d, s) in targets.zip(&src[first..last]) {
+                *d += *s;
+            }
         }
     }
 }
@@ -694,6 +727,8 @@ fn scatter_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
 /// The streamed bands' loop ([`ConvGeometry::streams`]): for each output row `i` of the band
 /// and each im2col row `row` (one input channel through one kernel tap) that does not read
 /// zero padding, gathers that row for that output row and hands it to `visit(i, row, values)`.
+/// Inlined so that `visit` is compiled inside its caller's [`simd_kernel!`] clones.
+#[inline(always)]
 fn for_each_gathered_row(
     geo: &ConvGeometry,
     image: &[f32],
@@ -713,42 +748,46 @@ fn for_each_gathered_row(
     }
 }
 
-/// Forward of one band for a few output channels: each gathered im2col row is added, times
-/// its weight, into every output channel. `out[o]` is channel `o`'s band.
-fn forward_band_streamed(
-    geo: &ConvGeometry,
-    image: &[f32],
-    weight: &[f32],
-    rows: std::ops::Range<usize>,
-    out: &mut [&mut [f32]],
-) {
-    let [_, out_w] = geo.output().expect("valid geometry");
-    let k = geo.col_rows();
-    for_each_gathered_row(geo, image, rows, |i, row, gathered| {
-        for (channel, out) in out.iter_mut().enumerate() {
-            let w = weight[channel * k + row];
-            let out = &mut out[i * out_w..][..out_w];
-            out.iter_mut().zip(gathered).for_each(|(o, g)| *o += w * g);
-        }
-    });
+simd_kernel! {
+    /// Forward of one band for a few output channels: each gathered im2col row is added, times
+    /// its weight, into every output channel. `out[o]` is channel `o`'s band.
+    fn forward_band_streamed(
+        geo: &ConvGeometry,
+        image: &[f32],
+        weight: &[f32],
+        rows: std::ops::Range<usize>,
+        out: &mut [&mut [f32]],
+    ) {
+        let [_, out_w] = geo.output().expect("valid geometry");
+        let k = geo.col_rows();
+        for_each_gathered_row(geo, image, rows, |i, row, gathered| {
+            for (channel, out) in out.iter_mut().enumerate() {
+                let w = weight[channel * k + row];
+                let out = &mut out[i * out_w..][..out_w];
+                out.iter_mut().zip(gathered).for_each(|(o, g)| *o += w * g);
+            }
+        });
+    }
 }
 
-/// Weight gradient of one band for a few output channels: `grad_w[o, row] += ⟨grad[o] row,
-/// gathered row⟩` for every output row.
-fn weight_grad_band_streamed(
-    geo: &ConvGeometry,
-    image: &[f32],
-    grads: &[&[f32]],
-    rows: std::ops::Range<usize>,
-    grad_w: &mut [f32],
-) {
-    let [_, out_w] = geo.output().expect("valid geometry");
-    let k = geo.col_rows();
-    for_each_gathered_row(geo, image, rows, |i, row, gathered| {
-        for (o, grad) in grads.iter().enumerate() {
-            grad_w[o * k + row] += dot(&grad[i * out_w..][..out_w], gathered);
-        }
-    });
+simd_kernel! {
+    /// Weight gradient of one band for a few output channels: `grad_w[o, row] += ⟨grad[o] row,
+    /// gathered row⟩` for every output row.
+    fn weight_grad_band_streamed(
+        geo: &ConvGeometry,
+        image: &[f32],
+        grads: &[&[f32]],
+        rows: std::ops::Range<usize>,
+        grad_w: &mut [f32],
+    ) {
+        let [_, out_w] = geo.output().expect("valid geometry");
+        let k = geo.col_rows();
+        for_each_gathered_row(geo, image, rows, |i, row, gathered| {
+            for (o, grad) in grads.iter().enumerate() {
+                grad_w[o * k + row] += dot(&grad[i * out_w..][..out_w], gathered);
+            }
+        });
+    }
 }
 
 /// The input row that im2col row `row` reads for output row `oy`, or `None` for zero padding.
@@ -773,23 +812,25 @@ fn band_channels<'a>(geo: &ConvGeometry, grad_out: &'a [f32], band: &Band) -> Ve
         .collect()
 }
 
-/// Dot product with 16 independent partial sums, so it vectorises.
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    const LANES: usize = 16;
-    let mut partial = [0.0f32; LANES];
-    let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let tail: f32 = a_chunks
-        .remainder()
-        .iter()
-        .zip(b_chunks.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in a_chunks.zip(b_chunks) {
-        for lane in 0..LANES {
-            partial[lane] += x[lane] * y[lane];
+simd_kernel! {
+    /// Dot product with 16 independent partial sums, so it vectorises.
+    fn dot(a: &[f32], b: &[f32]) -> f32 {
+        const LANES: usize = 16;
+        let mut partial = [0.0f32; LANES];
+        let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+        let tail: f32 = a_chunks
+            .remainder()
+            .iter()
+            .zip(b_chunks.remainder())
+            .map(|(x, y)| x * y)
+            .sum();
+        for (x, y) in a_chunks.zip(b_chunks) {
+            for lane in 0..LANES {
+                partial[lane] += x[lane] * y[lane];
+            }
         }
+        partial.iter().sum::<f32>() + tail
     }
-    partial.iter().sum::<f32>() + tail
 }
 
 /// `(channel, ky, kx)` of im2col row `row`.
@@ -846,34 +887,36 @@ fn valid_columns(geo: &ConvGeometry, kx: usize) -> (usize, usize) {
     (first.min(last), last)
 }
 
-/// One output row of im2col: input row `src` read through kernel column `kx`.
-fn gather_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
-    let (first, last) = valid_columns(geo, kx);
-    let (stride, pad) = (geo.stride[1], geo.padding[1]);
-    match geo.border {
-        Border::Zeros => {
-            dst[..first].fill(0.0);
-            dst[last..].fill(0.0);
-        }
-        Border::Reflect => {
-            for ox in (0..first).chain(last..dst.len()) {
-                dst[ox] = src[reflect_column(geo, ox, kx)];
+simd_kernel! {
+    /// One output row of im2col: input row `src` read through kernel column `kx`.
+    fn gather_row(geo: &ConvGeometry, kx: usize, src: &[f32], dst: &mut [f32]) {
+        let (first, last) = valid_columns(geo, kx);
+        let (stride, pad) = (geo.stride[1], geo.padding[1]);
+        match geo.border {
+            Border::Zeros => {
+                dst[..first].fill(0.0);
+                dst[last..].fill(0.0);
+            }
+            Border::Reflect => {
+                for ox in (0..first).chain(last..dst.len()) {
+                    dst[ox] = src[reflect_column(geo, ox, kx)];
+                }
             }
         }
-    }
-    if first == last {
-        return;
-    }
-    let start = first * stride + kx - pad;
-    if stride == 1 {
-        dst[first..last].copy_from_slice(&src[start..start + (last - first)]);
-    } else {
-        // Indexed with the source pre-sliced to its exact extent, so the bounds checks go
-        // and the loop becomes strided vector loads (`step_by` does not vectorise).
-        let dst = &mut dst[first..last];
-        let src = &src[start..=start + (dst.len() - 1) * stride];
-        for (i, d) in dst.iter_mut().enumerate() {
-            *d = src[i * stride];
+        if first == last {
+            return;
+        }
+        let start = first * stride + kx - pad;
+        if stride == 1 {
+            dst[first..last].copy_from_slice(&src[start..start + (last - first)]);
+        } else {
+            // Indexed with the source pre-sliced to its exact extent, so the bounds checks go
+            // and the loop becomes strided vector loads (`step_by` does not vectorise).
+            let dst = &mut dst[first..last];
+            let src = &src[start..=start + (dst.len() - 1) * stride];
+            for (i, d) in dst.iter_mut().enumerate() {
+                *d = src[i * stride];
+            }
         }
     }
 }

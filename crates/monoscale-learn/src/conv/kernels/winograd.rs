@@ -172,48 +172,50 @@ pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
     grad_w
 }
 
-/// `A δy Aᵀ` for every 2x2 tile of the output gradient in tile rows `tile_rows` and every
-/// output channel, `A = [[1, 0], [1, 1], [1, −1], [0, −1]]`, into `grads[ξ][o][p]`; positions
-/// past the output (tiles overhanging an odd side) count as zero.
-fn transform_grads(
-    geo: &ConvGeometry,
-    grad: &[f32],
-    tile_rows: std::ops::Range<usize>,
-    tiles_w: usize,
-    grads: &mut [f32],
-) {
-    let [out_h, out_w] = geo.output().expect("valid geometry");
-    let p = tile_rows.len() * tiles_w;
-    let span = 2 * tiles_w;
-    let mut rows = vec![0.0f32; 2 * span];
-    for (band_row, ty) in tile_rows.enumerate() {
-        for channel in 0..geo.c_out {
-            let plane = &grad[channel * out_h * out_w..][..out_h * out_w];
-            for (a, row) in rows.chunks_exact_mut(span).enumerate() {
-                row.fill(0.0);
-                let y = 2 * ty + a;
-                if y < out_h {
-                    row[..out_w].copy_from_slice(&plane[y * out_w..][..out_w]);
+simd_kernel! {
+    /// `A δy Aᵀ` for every 2x2 tile of the output gradient in tile rows `tile_rows` and every
+    /// output channel, `A = [[1, 0], [1, 1], [1, −1], [0, −1]]`, into `grads[ξ][o][p]`; positions
+    /// past the output (tiles overhanging an odd side) count as zero.
+    fn transform_grads(
+        geo: &ConvGeometry,
+        grad: &[f32],
+        tile_rows: std::ops::Range<usize>,
+        tiles_w: usize,
+        grads: &mut [f32],
+    ) {
+        let [out_h, out_w] = geo.output().expect("valid geometry");
+        let p = tile_rows.len() * tiles_w;
+        let span = 2 * tiles_w;
+        let mut rows = vec![0.0f32; 2 * span];
+        for (band_row, ty) in tile_rows.enumerate() {
+            for channel in 0..geo.c_out {
+                let plane = &grad[channel * out_h * out_w..][..out_h * out_w];
+                for (a, row) in rows.chunks_exact_mut(span).enumerate() {
+                    row.fill(0.0);
+                    let y = 2 * ty + a;
+                    if y < out_h {
+                        row[..out_w].copy_from_slice(&plane[y * out_w..][..out_w]);
+                    }
                 }
-            }
-            let (y0, y1) = rows.split_at(span);
-            let first_tile = band_row * tiles_w;
-            for i in 0..4 {
-                // A on the rows: y0, y0 + y1, y0 − y1, −y1; then Aᵀ on the columns.
-                let row = |col: usize| match i {
-                    0 => y0[col],
-                    1 => y0[col] + y1[col],
-                    2 => y0[col] - y1[col],
-                    _ => -y1[col],
-                };
-                let start = |j: usize| ((4 * i + j) * geo.c_out + channel) * p + first_tile;
-                let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
-                for tx in 0..tiles_w {
-                    let (a, b) = (row(2 * tx), row(2 * tx + 1));
-                    grads[s0 + tx] = a;
-                    grads[s1 + tx] = a + b;
-                    grads[s2 + tx] = a - b;
-                    grads[s3 + tx] = -b;
+                let (y0, y1) = rows.split_at(span);
+                let first_tile = band_row * tiles_w;
+                for i in 0..4 {
+                    // A on the rows: y0, y0 + y1, y0 − y1, −y1; then Aᵀ on the columns.
+                    let row = |col: usize| match i {
+                        0 => y0[col],
+                        1 => y0[col] + y1[col],
+                        2 => y0[col] - y1[col],
+                        _ => -y1[col],
+                    };
+                    let start = |j: usize| ((4 * i + j) * geo.c_out + channel) * p + first_tile;
+                    let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
+                    for tx in 0..tiles_w {
+                        let (a, b) = (row(2 * tx), row(2 * tx + 1));
+                        grads[s0 + tx] = a;
+                        grads[s1 + tx] = a + b;
+                        grads[s2 + tx] = a - b;
+                        grads[s3 + tx] = -b;
+                    }
                 }
             }
         }
@@ -243,57 +245,59 @@ fn transform_filters(geo: &ConvGeometry, weight: &[f32]) -> Vec<f32> {
     filters
 }
 
-/// `Bᵀ d B` for every 4x4 input tile of tile rows `tile_rows` and every channel,
-/// `Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]]`, into
-/// `inputs[ξ][c][p]` (p = tile index in the band). Written as whole-row vector operations
-/// (`Bᵀ` combines the 4 padded input rows, `B` then combines columns 2tx .. 2tx + 3) so the
-/// loops vectorise. `rows` is scratch space.
-fn transform_inputs(
-    geo: &ConvGeometry,
-    image: &[f32],
-    tile_rows: std::ops::Range<usize>,
-    tiles_w: usize,
-    inputs: &mut [f32],
-    rows: &mut Vec<f32>,
-) {
-    let p = tile_rows.len() * tiles_w;
-    let span = 2 * tiles_w + 2; // padded columns the band's tiles read
-    let rows = resize(rows, 8 * span);
-    let (d, t) = rows.split_at_mut(4 * span);
-    let plane_len = geo.input[0] * geo.input[1];
-    for (band_row, ty) in tile_rows.enumerate() {
-        for channel in 0..geo.c_in {
-            let plane = &image[channel * plane_len..][..plane_len];
-            for (r, row) in d.chunks_exact_mut(span).enumerate() {
-                padded_row(geo, plane, 2 * ty + r, row);
-            }
-            let (d0, d1, d2, d3) = (
-                &d[..span],
-                &d[span..2 * span],
-                &d[2 * span..3 * span],
-                &d[3 * span..],
-            );
-            // Bᵀ on the rows: t0 = d0 − d2, t1 = d1 + d2, t2 = d2 − d1, t3 = d1 − d3.
-            let (t0, rest) = t.split_at_mut(span);
-            let (t1, rest) = rest.split_at_mut(span);
-            let (t2, t3) = rest.split_at_mut(span);
-            for col in 0..span {
-                t0[col] = d0[col] - d2[col];
-                t1[col] = d1[col] + d2[col];
-                t2[col] = d2[col] - d1[col];
-                t3[col] = d1[col] - d3[col];
-            }
-            let first_tile = band_row * tiles_w;
-            for (i, t) in t.chunks_exact(span).enumerate() {
-                // … and B on the columns 2tx .. 2tx + 3 of each tile.
-                let start = |j: usize| ((4 * i + j) * geo.c_in + channel) * p + first_tile;
-                let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
-                for tx in 0..tiles_w {
-                    let (a, b, c, e) = (t[2 * tx], t[2 * tx + 1], t[2 * tx + 2], t[2 * tx + 3]);
-                    inputs[s0 + tx] = a - c;
-                    inputs[s1 + tx] = b + c;
-                    inputs[s2 + tx] = c - b;
-                    inputs[s3 + tx] = b - e;
+simd_kernel! {
+    /// `Bᵀ d B` for every 4x4 input tile of tile rows `tile_rows` and every channel,
+    /// `Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]]`, into
+    /// `inputs[ξ][c][p]` (p = tile index in the band). Written as whole-row vector operations
+    /// (`Bᵀ` combines the 4 padded input rows, `B` then combines columns 2tx .. 2tx + 3) so the
+    /// loops vectorise. `rows` is scratch space.
+    fn transform_inputs(
+        geo: &ConvGeometry,
+        image: &[f32],
+        tile_rows: std::ops::Range<usize>,
+        tiles_w: usize,
+        inputs: &mut [f32],
+        rows: &mut Vec<f32>,
+    ) {
+        let p = tile_rows.len() * tiles_w;
+        let span = 2 * tiles_w + 2; // padded columns the band's tiles read
+        let rows = resize(rows, 8 * span);
+        let (d, t) = rows.split_at_mut(4 * span);
+        let plane_len = geo.input[0] * geo.input[1];
+        for (band_row, ty) in tile_rows.enumerate() {
+            for channel in 0..geo.c_in {
+                let plane = &image[channel * plane_len..][..plane_len];
+                for (r, row) in d.chunks_exact_mut(span).enumerate() {
+                    padded_row(geo, plane, 2 * ty + r, row);
+                }
+                let (d0, d1, d2, d3) = (
+                    &d[..span],
+                    &d[span..2 * span],
+                    &d[2 * span..3 * span],
+                    &d[3 * span..],
+                );
+                // Bᵀ on the rows: t0 = d0 − d2, t1 = d1 + d2, t2 = d2 − d1, t3 = d1 − d3.
+                let (t0, rest) = t.split_at_mut(span);
+                let (t1, rest) = rest.split_at_mut(span);
+                let (t2, t3) = rest.split_at_mut(span);
+                for col in 0..span {
+                    t0[col] = d0[col] - d2[col];
+                    t1[col] = d1[col] + d2[col];
+                    t2[col] = d2[col] - d1[col];
+                    t3[col] = d1[col] - d3[col];
+                }
+                let first_tile = band_row * tiles_w;
+                for (i, t) in t.chunks_exact(span).enumerate() {
+                    // … and B on the columns 2tx .. 2tx + 3 of each tile.
+                    let start = |j: usize| ((4 * i + j) * geo.c_in + channel) * p + first_tile;
+                    let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
+                    for tx in 0..tiles_w {
+                        let (a, b, c, e) = (t[2 * tx], t[2 * tx + 1], t[2 * tx + 2], t[2 * tx + 3]);
+                        inputs[s0 + tx] = a - c;
+                        inputs[s1 + tx] = b + c;
+                        inputs[s2 + tx] = c - b;
+                        inputs[s3 + tx] = b - e;
+                    }
                 }
             }
         }
@@ -324,54 +328,56 @@ fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f
     }
 }
 
-/// `Aᵀ m A` for every tile of one output channel, `Aᵀ = [[1, 1, 1, 0], [0, 1, −1, −1]]`,
-/// written into the band's output rows `out` (tiles overhanging the output are cut). Whole
-/// tile rows at a time, so the loops vectorise.
-fn transform_outputs(
-    products: &[f32],
-    channel: usize,
-    c_out: usize,
-    p: usize,
-    tiles_w: usize,
-    out_w: usize,
-    out: &mut [f32],
-) {
-    let out_rows = out.len() / out_w;
-    let mut s = vec![0.0f32; 4 * tiles_w];
-    for band_row in 0..p / tiles_w {
-        let m = |point: usize| {
-            &products[(point * c_out + channel) * p + band_row * tiles_w..][..tiles_w]
-        };
-        for a in 0..2 {
-            let y = 2 * band_row + a;
-            if y >= out_rows {
-                break;
-            }
-            // Aᵀ on the rows (row a of Aᵀ), for each of the 4 columns j.
-            for (j, s) in s.chunks_exact_mut(tiles_w).enumerate() {
-                let (m0, m1, m2, m3) = (m(j), m(4 + j), m(8 + j), m(12 + j));
-                if a == 0 {
-                    for tx in 0..tiles_w {
-                        s[tx] = m0[tx] + m1[tx] + m2[tx];
-                    }
-                } else {
-                    for tx in 0..tiles_w {
-                        s[tx] = m1[tx] - m2[tx] - m3[tx];
+simd_kernel! {
+    /// `Aᵀ m A` for every tile of one output channel, `Aᵀ = [[1, 1, 1, 0], [0, 1, −1, −1]]`,
+    /// written into the band's output rows `out` (tiles overhanging the output are cut). Whole
+    /// tile rows at a time, so the loops vectorise.
+    fn transform_outputs(
+        products: &[f32],
+        channel: usize,
+        c_out: usize,
+        p: usize,
+        tiles_w: usize,
+        out_w: usize,
+        out: &mut [f32],
+    ) {
+        let out_rows = out.len() / out_w;
+        let mut s = vec![0.0f32; 4 * tiles_w];
+        for band_row in 0..p / tiles_w {
+            let m = |point: usize| {
+                &products[(point * c_out + channel) * p + band_row * tiles_w..][..tiles_w]
+            };
+            for a in 0..2 {
+                let y = 2 * band_row + a;
+                if y >= out_rows {
+                    break;
+                }
+                // Aᵀ on the rows (row a of Aᵀ), for each of the 4 columns j.
+                for (j, s) in s.chunks_exact_mut(tiles_w).enumerate() {
+                    let (m0, m1, m2, m3) = (m(j), m(4 + j), m(8 + j), m(12 + j));
+                    if a == 0 {
+                        for tx in 0..tiles_w {
+                            s[tx] = m0[tx] + m1[tx] + m2[tx];
+                        }
+                    } else {
+                        for tx in 0..tiles_w {
+                            s[tx] = m1[tx] - m2[tx] - m3[tx];
+                        }
                     }
                 }
-            }
-            let (s0, rest) = s.split_at(tiles_w);
-            let (s1, rest) = rest.split_at(tiles_w);
-            let (s2, s3) = rest.split_at(tiles_w);
-            let row = &mut out[y * out_w..][..out_w];
-            let (pairs, last) = row.split_at_mut(out_w / 2 * 2);
-            for (tx, pair) in pairs.chunks_exact_mut(2).enumerate() {
-                pair[0] = s0[tx] + s1[tx] + s2[tx];
-                pair[1] = s1[tx] - s2[tx] - s3[tx];
-            }
-            if let Some(value) = last.first_mut() {
-                let tx = out_w / 2;
-                *value = s0[tx] + s1[tx] + s2[tx];
+                let (s0, rest) = s.split_at(tiles_w);
+                let (s1, rest) = rest.split_at(tiles_w);
+                let (s2, s3) = rest.split_at(tiles_w);
+                let row = &mut out[y * out_w..][..out_w];
+                let (pairs, last) = row.split_at_mut(out_w / 2 * 2);
+                for (tx, pair) in pairs.chunks_exact_mut(2).enumerate() {
+                    pair[0] = s0[tx] + s1[tx] + s2[tx];
+                    pair[1] = s1[tx] - s2[tx] - s3[tx];
+                }
+                if let Some(value) = last.first_mut() {
+                    let tx = out_w / 2;
+                    *value = s0[tx] + s1[tx] + s2[tx];
+                }
             }
         }
     }
