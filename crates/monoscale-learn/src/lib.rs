@@ -1,10 +1,16 @@
 //! monoscale-learn: see shared/DESIGN.md, "Workspace".
 #![deny(missing_docs)]
 
+#[macro_use]
+mod simd;
+
 pub mod checkpoint;
 pub mod conv;
 pub mod device;
 pub mod geometry;
 pub mod losses;
 pub mod nets;
+pub mod pool;
 pub mod scale;
+
+mod flex_values;

@@ -10,8 +10,9 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Flex, backend_extension};
-use burn::tensor::TensorData;
 use burn_flex::FlexTensor;
+
+use crate::flex_values::{f32_values, from_values};
 
 use super::ConvSpec;
 use super::kernels::{
@@ -145,22 +146,4 @@ impl Backward<Flex, 3> for BandedConvStep {
 /// The kernels' geometry of a convolution (shapes checked by the caller, `conv::conv2d_fused`).
 fn geometry(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec) -> ConvGeometry {
     super::geometry(x.shape().dims(), weight.shape().dims(), spec)
-}
-
-/// The tensor's values in row-major order (borrowed from the storage when contiguous).
-fn f32_values(tensor: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    match tensor.as_slice::<f32>() {
-        Some(values) => std::borrow::Cow::Borrowed(values),
-        None => std::borrow::Cow::Owned(
-            tensor
-                .to_contiguous()
-                .as_slice::<f32>()
-                .expect("a contiguous f32 tensor")
-                .to_vec(),
-        ),
-    }
-}
-
-fn from_values<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(values, shape))
 }

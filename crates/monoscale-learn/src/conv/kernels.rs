@@ -16,22 +16,6 @@
 
 use rayon::prelude::*;
 
-/// Compiles a loop-heavy kernel function once per instruction set besides the portable
-/// baseline (AVX-512 and AVX2 + FMA on x86-64, NEON on AArch64) and calls the widest one the
-/// CPU has, detected once at run time: a portable build would otherwise vectorise these loops
-/// only 4 lanes wide (SSE2). The clones compute the same values (no fast-math), only with
-/// wider vectors.
-macro_rules! simd_kernel {
-    ($item:item) => {
-        #[multiversion::multiversion(targets(
-            "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-            "x86_64+avx2+fma",
-            "aarch64+neon",
-        ))]
-        $item
-    };
-}
-
 mod winograd;
 
 /// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
@@ -1130,8 +1114,9 @@ mod tests {
             g(2, 3, 5, [5, 6], [3, 3], [1, 1], [1, 1]),
             g(1, 2, 6, [5, 7], [2, 3], [1, 1], [0, 2]),
             reflect(g(1, 2, 5, [4, 6], [3, 5], [1, 1], [1, 2])),
-            // 3x3 stride 1 with at least 16 inputs: Winograd F(2x2, 3x3), odd and even output
-            // sides (tiles overhanging the output), padding 0–2, both borders.
+            // 3x3 stride 1 with at least 16 inputs: Winograd (F(4x4, 3x3) forward, F(2x2, 3x3)
+            // weight gradient), output sides that are and are not multiples of the tiles
+            // (tiles overhanging the output), padding 0–2, both borders.
             g(2, 16, 6, [9, 11], [3, 3], [1, 1], [1, 1]),
             reflect(g(1, 16, 5, [8, 10], [3, 3], [1, 1], [1, 1])),
             g(1, 16, 5, [11, 10], [3, 3], [1, 1], [0, 0]),
@@ -1179,6 +1164,41 @@ mod tests {
     /// The gradients are checked through the adjoint identity: for the linear map
     /// `x ↦ conv(x, w)`, `⟨g, conv(x, w)⟩ = ⟨input_grad(w, g), x⟩ = ⟨weight_grad(x, g), w⟩`,
     /// and element-wise through unit probes of the direct convolution.
+    #[test]
+    fn winograd_stays_within_the_error_bound_of_a_direct_f32_sum() {
+        // F(4x4, 3x3)'s transforms amplify rounding (terms scaled by up to 8), so on a long
+        // channel sum (576 terms: 64 inputs, like the nets' 64-channel layers) an output that
+        // cancels to near zero can miss `assert_close`'s 1e-4. What it must meet is the
+        // worst-case error of a direct f32 sum of the same terms, γ_K·Σ|w·x| with
+        // γ_K = K·u / (1 − K·u) (Higham, Accuracy and Stability of Numerical Algorithms,
+        // §3.1); Σ|w·x| is the direct convolution of |x| by |w|.
+        let geo = ConvGeometry {
+            batch: 1,
+            c_in: 64,
+            c_out: 20,
+            input: [16, 18],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            border: Border::Reflect,
+        };
+        assert!(winograd::applies(&geo));
+        let mut rng = StdRng::seed_from_u64(5);
+        let x = random(&mut rng, geo.input_len());
+        let w = random(&mut rng, geo.c_out * geo.col_rows());
+        let reference = naive_forward(&geo, &x, &w, None);
+        let abs = |v: &[f32]| v.iter().map(|v| v.abs()).collect::<Vec<f32>>();
+        let magnitudes = naive_forward(&geo, &abs(&x), &abs(&w), None);
+        let terms = geo.col_rows() as f64;
+        let u = f64::from(f32::EPSILON) / 2.0;
+        let gamma = terms * u / (1.0 - terms * u);
+        let ours = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+        for (i, ((a, b), m)) in ours.iter().zip(&reference).zip(&magnitudes).enumerate() {
+            let error = (f64::from(*a) - b).abs();
+            assert!(error <= gamma * m, "[{i}]: {a} vs {b}, bound {}", gamma * m);
+        }
+    }
+
     #[test]
     fn gradients_are_the_adjoints_of_the_direct_convolution() {
         let mut rng = StdRng::seed_from_u64(11);

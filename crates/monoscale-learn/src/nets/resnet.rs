@@ -8,13 +8,12 @@ use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
 use crate::conv::{self, Activation};
+use crate::pool::{PoolSpec, max_pool2d};
 
 /// Output widths of the stem and of `layer1..4` in torchvision's resnet18.
 const RESNET18_WIDTHS: [usize; 5] = [64, 64, 128, 256, 512];
@@ -184,9 +183,11 @@ impl ResNet18Encoder {
         check_shape("image", &image, 3, self.image_height, self.image_width)?;
         let x = normalize_image(image); // [B, 3, H, W]
         let f0 = conv_bn(&self.conv1, &self.bn1, x, Activation::Relu); // [B, c0, H/2, W/2]
-        let pool = MaxPoolOptions::new([3, 3])
-            .with_stride([2, 2])
-            .with_padding([1, 1]);
+        let pool = PoolSpec {
+            kernel: [3, 3],
+            stride: [2, 2],
+            padding: [1, 1],
+        };
         let x = max_pool2d(f0.clone(), pool); // [B, c0, H/4, W/4]
         let f1 = run_layer(&self.layer1, x); // [B, c1, H/4, W/4]
         let f2 = run_layer(&self.layer2, f1.clone()); // [B, c2, H/8, W/8]

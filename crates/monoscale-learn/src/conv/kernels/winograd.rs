@@ -1,22 +1,24 @@
-//! Winograd's minimal filtering F(2x2, 3x3) (Lavin & Gray 2016) for 3x3 stride-1
-//! convolutions: each 2x2 output tile comes from a 4x4 input tile through
-//! `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`, so the channel sums become 16 matrix products of
-//! `C_out × C_in` transformed filters by `C_in × tiles` transformed inputs: 16 multiplies per
-//! tile and channel pair instead of 36 (2.25x fewer). The transforms are exact in real
-//! arithmetic and use only additions and halvings; in f32 their cancellations make the result
-//! somewhat less accurate than the direct sum (within 1e-4 relative of the f64 direct
-//! convolution in the tests, like the other kernels).
+//! Winograd's minimal filtering F(m x m, 3x3) (Lavin & Gray 2016) for 3x3 stride-1
+//! convolutions: each m x m output tile comes from an `α x α` input tile (`α = m + 2`)
+//! through `Y = Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A`, so the channel sums become `α²` matrix products
+//! of `C_out × C_in` transformed filters by `C_in × tiles` transformed inputs.
+//!
+//! Two tilings ([`Tiling`]): F(4x4, 3x3) (36 multiplies per 16 outputs instead of 144, 4x
+//! fewer) for the forward pass, and F(2x2, 3x3) (16 per 4, 2.25x fewer) for the weight
+//! gradient, whose transforms are only additions and halvings. The transforms are exact in
+//! real arithmetic; in f32 their cancellations make the result less accurate than the direct
+//! sum, F(4x4) more so (its points ±2 scale terms by up to 8): the tests hold both within
+//! 1e-4 relative of the f64 direct convolution, like the other kernels.
 //!
 //! Work is split into bands of tile rows, like the im2col kernels, with the transformed band
 //! kept near the size of the L2 cache.
 
+use rayon::prelude::*;
+
 use super::{
     Activation, Band, Border, ConvGeometry, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
-    matmul, reflect, resize, split_into_bands, sum_vectors,
+    matmul, reflect, resize, sum_vectors,
 };
-
-/// Points of the 4x4 transformed tile (ξ = 4i + j).
-const POINTS: usize = 16;
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
 const TILE_BUDGET: usize = 256 * 1024;
@@ -26,15 +28,15 @@ const TILE_BUDGET: usize = 256 * 1024;
 const MIN_INPUT_CHANNELS: usize = 16;
 
 /// Output pixels per input channel from which Winograd beats im2col. Measured one after the
-/// other on the depth net's 3x3 layers at 192x640, batch 1, 2 cores (three runs each):
-/// 1.1–1.6x faster at 96x320 and 192x640 (32–64 channels), 1.0–1.2x for 128 channels at
-/// 24x80, even for 64 channels at 48x160; 0.45–0.5x for 256 channels at 12x40 (1.9 pixels
-/// per channel) and 0.2–0.25x for 512 channels at 6x20.
+/// other on the depth net's 3x3 layers at 192x640, batch 1, 2 cores (three runs each, with
+/// F(2x2)): 1.1–1.6x faster at 96x320 and 192x640 (32–64 channels), 1.0–1.2x for 128
+/// channels at 24x80, even for 64 channels at 48x160; 0.45–0.5x for 256 channels at 12x40
+/// (1.9 pixels per channel) and 0.2–0.25x for 512 channels at 6x20.
 const PIXELS_PER_INPUT_CHANNEL: usize = 4;
 
-/// True for the convolutions this kernel computes faster than im2col: 3x3, stride 1, at least
-/// [`MIN_INPUT_CHANNELS`] inputs, more than a handful of outputs (the heads stream), and at
-/// least [`PIXELS_PER_INPUT_CHANNEL`] output pixels per input channel, so the 16x larger
+/// True for the convolutions these kernels compute faster than im2col: 3x3, stride 1, at
+/// least [`MIN_INPUT_CHANNELS`] inputs, more than a handful of outputs (the heads stream), and
+/// at least [`PIXELS_PER_INPUT_CHANNEL`] output pixels per input channel, so the larger
 /// transformed filters are amortised over enough tiles.
 pub(super) fn applies(geo: &ConvGeometry) -> bool {
     let out_pixels = geo.output().map_or(0, |[h, w]| h * w);
@@ -45,7 +47,87 @@ pub(super) fn applies(geo: &ConvGeometry) -> bool {
         && out_pixels >= PIXELS_PER_INPUT_CHANNEL * geo.c_in
 }
 
-/// The forward convolution (same contract as `conv2d_forward`) through F(2x2, 3x3).
+/// The input transform of a minimal filtering algorithm F(M x M, 3x3) with input tiles of
+/// side `A = M + 2`, as a 1-D transform; the 2-D transform applies it to the rows, then to
+/// the columns.
+trait InputTransform<const M: usize, const A: usize> {
+    /// `Bᵀ d`: one line of `A` input values to the transformed domain.
+    fn input(d: [f32; A]) -> [f32; A];
+}
+
+/// The filter and output transforms that complete an [`InputTransform`] into a forward
+/// convolution.
+trait Tiling<const M: usize, const A: usize>: InputTransform<M, A> {
+    /// `G g`: one line of 3 filter taps to the transformed domain.
+    fn filter(g: [f32; 3]) -> [f32; A];
+    /// `Aᵀ m`: one line of `A` products back to `M` outputs.
+    fn output(m: [f32; A]) -> [f32; M];
+}
+
+/// F(2x2, 3x3)'s input transform, `Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0],
+/// [0, 1, 0, −1]]` (the weight gradient has its own output-side transforms).
+struct F2x2;
+
+impl InputTransform<2, 4> for F2x2 {
+    #[inline(always)]
+    fn input([d0, d1, d2, d3]: [f32; 4]) -> [f32; 4] {
+        [d0 - d2, d1 + d2, d2 - d1, d1 - d3]
+    }
+}
+
+/// F(4x4, 3x3) on the points 0, ±1, ±2 and ∞:
+/// `Bᵀ = [[4, 0, −5, 0, 1, 0], [0, −4, −4, 1, 1, 0], [0, 4, −4, −1, 1, 0],
+/// [0, −2, −1, 2, 1, 0], [0, 2, −1, −2, 1, 0], [0, 4, 0, −5, 0, 1]]`,
+/// `G = [[¼, 0, 0], [−⅙, −⅙, −⅙], [−⅙, ⅙, −⅙], [1/24, 1/12, ⅙], [1/24, −1/12, ⅙], [0, 0, 1]]`,
+/// `Aᵀ = [[1, 1, 1, 1, 1, 0], [0, 1, −1, 2, −2, 0], [0, 1, 1, 4, 4, 0], [0, 1, −1, 8, −8, 1]]`,
+/// each evaluated through shared sums and differences.
+struct F4x4;
+
+impl InputTransform<4, 6> for F4x4 {
+    #[inline(always)]
+    fn input([d0, d1, d2, d3, d4, d5]: [f32; 6]) -> [f32; 6] {
+        let (a, b) = (d4 - 4.0 * d2, d3 - 4.0 * d1);
+        let (c, e) = (d4 - d2, 2.0 * (d3 - d1));
+        [
+            4.0 * d0 - 5.0 * d2 + d4,
+            a + b,
+            a - b,
+            c + e,
+            c - e,
+            4.0 * d1 - 5.0 * d3 + d5,
+        ]
+    }
+}
+
+impl Tiling<4, 6> for F4x4 {
+    #[inline(always)]
+    fn filter([g0, g1, g2]: [f32; 3]) -> [f32; 6] {
+        let (even, odd) = (g0 + g2, g1);
+        let (quarter, half) = (0.25 * g0 + g2, 0.5 * g1);
+        [
+            0.25 * g0,
+            -(even + odd) / 6.0,
+            -(even - odd) / 6.0,
+            (quarter + half) / 6.0,
+            (quarter - half) / 6.0,
+            g2,
+        ]
+    }
+
+    #[inline(always)]
+    fn output([m0, m1, m2, m3, m4, m5]: [f32; 6]) -> [f32; 4] {
+        let (s1, d1) = (m1 + m2, m1 - m2);
+        let (s2, d2) = (m3 + m4, m3 - m4);
+        [
+            m0 + s1 + s2,
+            d1 + 2.0 * d2,
+            s1 + 4.0 * s2,
+            d1 + 8.0 * d2 + m5,
+        ]
+    }
+}
+
+/// The forward convolution (same contract as `conv2d_forward`) through F(4x4, 3x3).
 pub(super) fn forward(
     geo: &ConvGeometry,
     x: &[f32],
@@ -53,23 +135,36 @@ pub(super) fn forward(
     bias: Option<&[f32]>,
     activation: Activation,
 ) -> Vec<f32> {
+    forward_tiled::<4, 6, F4x4>(geo, x, weight, bias, activation)
+}
+
+/// [`forward`] through any [`Tiling`].
+fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    activation: Activation,
+) -> Vec<f32> {
+    let points = A * A;
     let [out_h, out_w] = geo.output().expect("valid geometry");
-    let tiles = [out_h.div_ceil(2), out_w.div_ceil(2)];
-    let filters = transform_filters(geo, weight); // [16][C_out][C_in]
-    let bands = tile_bands(geo, tiles);
+    let tiles = [out_h.div_ceil(M), out_w.div_ceil(M)];
+    let filters = transform_filters::<M, A, T>(geo, weight); // [A²][C_out][C_in]
+    let bands = tile_bands(geo, tiles, points);
     let plane = out_h * out_w;
     let mut out = vec![0.0f32; geo.batch * geo.output_len()];
     let out_ptr = SharedMut(out.as_mut_ptr());
     let input_len = geo.input_len();
     for_each_band_chunk(bands, |bands| {
-        let (mut inputs, mut products, mut rows) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut inputs, mut products, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
         for band in bands {
             let p = band.rows.len() * tiles[1];
             let image = &x[band.image * input_len..][..input_len];
-            let inputs = resize(&mut inputs, POINTS * geo.c_in * p);
-            transform_inputs(geo, image, band.rows.clone(), tiles[1], inputs, &mut rows);
-            let products = resize(&mut products, POINTS * geo.c_out * p);
-            for point in 0..POINTS {
+            let inputs = resize(&mut inputs, points * geo.c_in * p);
+            let rows = band.rows.clone();
+            transform_inputs::<M, A, T>(geo, image, rows, tiles[1], inputs, &mut scratch);
+            let products = resize(&mut products, points * geo.c_out * p);
+            for point in 0..points {
                 // SAFETY: the three buffers hold `C_out × p`, `C_out × C_in` and `C_in × p`
                 // values at these offsets; `products` is this thread's own.
                 unsafe {
@@ -86,8 +181,8 @@ pub(super) fn forward(
                     );
                 }
             }
-            let first_row = 2 * band.rows.start;
-            let end_row = (2 * band.rows.end).min(out_h);
+            let first_row = M * band.rows.start;
+            let end_row = (M * band.rows.end).min(out_h);
             for channel in 0..geo.c_out {
                 let start = (band.image * geo.c_out + channel) * plane + first_row * out_w;
                 // SAFETY: output rows [first_row, end_row) of this image are written by this
@@ -98,7 +193,19 @@ pub(super) fn forward(
                         (end_row - first_row) * out_w,
                     )
                 };
-                transform_outputs(products, channel, geo.c_out, p, tiles[1], out_w, out_rows);
+                let grid = TileGrid {
+                    c_out: geo.c_out,
+                    p,
+                    tiles_w: tiles[1],
+                };
+                transform_outputs::<M, A, T>(
+                    products,
+                    channel,
+                    grid,
+                    out_w,
+                    out_rows,
+                    &mut scratch,
+                );
                 activation.apply(out_rows, bias.map_or(0.0, |bias| bias[channel]));
             }
         }
@@ -106,14 +213,42 @@ pub(super) fn forward(
     out
 }
 
-/// Bands of tile rows (`Band::rows` counts tile rows) whose transformed input stays within
-/// [`TILE_BUDGET`].
-fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2]) -> Vec<Band> {
-    let rows_per_band = (TILE_BUDGET / (POINTS * geo.c_in * tiles[1]).max(1)).clamp(1, tiles[0]);
-    split_into_bands(geo.batch, tiles[0], rows_per_band)
+/// Bands of tile rows (`Band::rows` counts tile rows) whose transformed input (`points`
+/// values per tile and channel) stays within [`TILE_BUDGET`], cut so that the threads get
+/// equal numbers of tile rows: each image's rows are first shared out among
+/// `threads / batch` threads (at least one), then each share is cut into bands. Cutting by the
+/// budget alone can leave a thread idle for a third of the layer (6 tile rows in bands of 2
+/// on 2 threads: F(4x4) on 128 channels at 24x80).
+fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2], points: usize) -> Vec<Band> {
+    let rows = tiles[0];
+    let budget_rows = (TILE_BUDGET / (points * geo.c_in * tiles[1]).max(1)).max(1);
+    let shares = rayon::current_num_threads()
+        .div_ceil(geo.batch.max(1))
+        .clamp(1, rows.max(1));
+    let mut bands = Vec::new();
+    for image in 0..geo.batch {
+        let image_bands = even_split(0..rows, shares)
+            .flat_map(|share| even_split(share.clone(), share.len().div_ceil(budget_rows)));
+        for (index, rows) in image_bands.enumerate() {
+            bands.push(Band { image, index, rows });
+        }
+    }
+    bands
 }
 
-/// The weight gradient (same contract as `conv2d_weight_grad`) through the same transforms.
+/// `range` cut into `parts` consecutive ranges whose lengths differ by at most one.
+fn even_split(
+    range: std::ops::Range<usize>,
+    parts: usize,
+) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let (len, parts) = (range.len(), parts.max(1));
+    (0..parts).map(move |i| range.start + i * len / parts..range.start + (i + 1) * len / parts)
+}
+
+/// Points of F(2x2, 3x3)'s transformed tile, for the weight gradient.
+const POINTS: usize = 16;
+
+/// The weight gradient (same contract as `conv2d_weight_grad`) through F(2x2, 3x3).
 /// With `y = Aᵀ[(G g Gᵀ) ⊙ (Bᵀ d B)]A` per tile, the gradient of `⟨δy, y⟩` with respect to a
 /// filter `g` is `Gᵀ [(A δy Aᵀ) ⊙ (Bᵀ d B)] G`; summed over tiles, the sum stays inside:
 /// 16 matrix products `Σ_tiles (A δy Aᵀ)_ξ[o] · (Bᵀ d B)_ξ[c]` accumulated per thread, then
@@ -124,14 +259,21 @@ pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
     let input_len = geo.input_len();
     let grad_len = geo.output_len();
     let (c_out, c_in) = (geo.c_out, geo.c_in);
-    let partials = map_band_chunks(tile_bands(geo, tiles), |bands| {
+    let partials = map_band_chunks(tile_bands(geo, tiles, POINTS), |bands| {
         let mut sums = vec![0.0f32; POINTS * c_out * c_in];
         let (mut inputs, mut grads, mut rows) = (Vec::new(), Vec::new(), Vec::new());
         for band in bands {
             let p = band.rows.len() * tiles[1];
             let image = &x[band.image * input_len..][..input_len];
             let inputs = resize(&mut inputs, POINTS * c_in * p);
-            transform_inputs(geo, image, band.rows.clone(), tiles[1], inputs, &mut rows);
+            transform_inputs::<2, 4, F2x2>(
+                geo,
+                image,
+                band.rows.clone(),
+                tiles[1],
+                inputs,
+                &mut rows,
+            );
             let grad = &grad_out[band.image * grad_len..][..grad_len];
             let grads = resize(&mut grads, POINTS * c_out * p);
             transform_grads(geo, grad, band.rows.clone(), tiles[1], grads);
@@ -222,82 +364,166 @@ simd_kernel! {
     }
 }
 
-/// `G g Gᵀ` for every filter, `G = [[1, 0, 0], [½, ½, ½], [½, −½, ½], [0, 0, 1]]`, laid out
-/// as 16 matrices `[C_out × C_in]`.
-fn transform_filters(geo: &ConvGeometry, weight: &[f32]) -> Vec<f32> {
+/// `G g Gᵀ` for every filter, laid out as `A²` matrices `[C_out × C_in]` (point `ξ = A·i + j`
+/// first). Output channels are spread over the thread pool; at inference this runs on every
+/// call, and at 128 channels a single-threaded scalar version took a third of an F(4x4)
+/// layer's time.
+fn transform_filters<const M: usize, const A: usize, T: Tiling<M, A>>(
+    geo: &ConvGeometry,
+    weight: &[f32],
+) -> Vec<f32> {
     let (c_out, c_in) = (geo.c_out, geo.c_in);
-    let mut filters = vec![0.0f32; POINTS * c_out * c_in];
-    let expand = |[a, b, c]: [f32; 3]| [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
-    for o in 0..c_out {
-        for i in 0..c_in {
-            let g = &weight[(o * c_in + i) * 9..][..9];
-            // Columns of G·g: G applied to each column of g.
-            let columns: [[f32; 4]; 3] =
-                std::array::from_fn(|col| expand([g[col], g[3 + col], g[6 + col]]));
-            for row in 0..4 {
-                let u = expand([columns[0][row], columns[1][row], columns[2][row]]);
-                for (col, value) in u.into_iter().enumerate() {
-                    filters[((4 * row + col) * c_out + o) * c_in + i] = value;
-                }
+    let mut filters = vec![0.0f32; A * A * c_out * c_in];
+    let filters_ptr = SharedMut(filters.as_mut_ptr());
+    weight
+        .par_chunks(9 * c_in)
+        .enumerate()
+        .for_each_init(Vec::new, |scratch, (o, taps)| {
+            let transformed = resize(scratch, (A * A + 9) * c_in);
+            let (transformed, by_tap) = transformed.split_at_mut(A * A * c_in);
+            transform_filters_of::<M, A, T>(taps, by_tap, transformed);
+            for (point, values) in transformed.chunks_exact(c_in).enumerate() {
+                // SAFETY: row `o` of each point's `C_out × C_in` matrix is written by this
+                // output channel only.
+                let row = unsafe {
+                    std::slice::from_raw_parts_mut(
+                        filters_ptr.get().add((point * c_out + o) * c_in),
+                        c_in,
+                    )
+                };
+                row.copy_from_slice(values);
             }
-        }
-    }
+        });
     filters
 }
 
 simd_kernel! {
-    /// `Bᵀ d B` for every 4x4 input tile of tile rows `tile_rows` and every channel,
-    /// `Bᵀ = [[1, 0, −1, 0], [0, 1, 1, 0], [0, −1, 1, 0], [0, 1, 0, −1]]`, into
-    /// `inputs[ξ][c][p]` (p = tile index in the band). Written as whole-row vector operations
-    /// (`Bᵀ` combines the 4 padded input rows, `B` then combines columns 2tx .. 2tx + 3) so the
-    /// loops vectorise. `rows` is scratch space.
-    fn transform_inputs(
+    /// `G g Gᵀ` for the `C_in` filters of one output channel (`taps`, `[C_in][3][3]`) into
+    /// `out[ξ][c]`, vectorised across the input channels: the taps are first regrouped by tap
+    /// into `by_tap[9][C_in]`.
+    fn transform_filters_of<const M: usize, const A: usize, T: Tiling<M, A>>(
+        taps: &[f32],
+        by_tap: &mut [f32],
+        out: &mut [f32],
+    ) {
+        let c_in = taps.len() / 9;
+        for (c, g) in taps.chunks_exact(9).enumerate() {
+            for (k, value) in g.iter().enumerate() {
+                by_tap[k * c_in + c] = *value;
+            }
+        }
+        let tap = |k: usize| &by_tap[k * c_in..][..c_in];
+        let g: [&[f32]; 9] = std::array::from_fn(tap);
+        for c in 0..c_in {
+            // G·g (A x 3): G applied to each column of the filter, then to each row of that.
+            let columns: [[f32; A]; 3] =
+                std::array::from_fn(|col| T::filter([g[col][c], g[3 + col][c], g[6 + col][c]]));
+            for row in 0..A {
+                let u = T::filter([columns[0][row], columns[1][row], columns[2][row]]);
+                for (col, value) in u.into_iter().enumerate() {
+                    out[(A * row + col) * c_in + c] = value;
+                }
+            }
+        }
+    }
+}
+
+simd_kernel! {
+    /// `Bᵀ d B` for every `A x A` input tile of tile rows `tile_rows` (tile `(ty, tx)` reads
+    /// padded rows and columns from `M·ty` and `M·tx`) and every channel, into
+    /// `inputs[ξ][c][p]` (`p` = tile index in the band). Written as whole-row vector
+    /// operations (`Bᵀ` combines the `A` padded input rows column by column, `B` then combines
+    /// each tile's `A` columns) so the loops vectorise. `scratch` is scratch space.
+    fn transform_inputs<const M: usize, const A: usize, T: InputTransform<M, A>>(
         geo: &ConvGeometry,
         image: &[f32],
         tile_rows: std::ops::Range<usize>,
         tiles_w: usize,
         inputs: &mut [f32],
-        rows: &mut Vec<f32>,
+        scratch: &mut Vec<f32>,
     ) {
         let p = tile_rows.len() * tiles_w;
-        let span = 2 * tiles_w + 2; // padded columns the band's tiles read
-        let rows = resize(rows, 8 * span);
-        let (d, t) = rows.split_at_mut(4 * span);
+        let point_len = geo.c_in * p;
+        let span = M * tiles_w + 2; // padded columns the band's tiles read
+        let scratch = resize(scratch, 2 * A * span);
+        let (d, t) = scratch.split_at_mut(A * span);
         let plane_len = geo.input[0] * geo.input[1];
         for (band_row, ty) in tile_rows.enumerate() {
             for channel in 0..geo.c_in {
                 let plane = &image[channel * plane_len..][..plane_len];
                 for (r, row) in d.chunks_exact_mut(span).enumerate() {
-                    padded_row(geo, plane, 2 * ty + r, row);
+                    padded_row(geo, plane, M * ty + r, row);
                 }
-                let (d0, d1, d2, d3) = (
-                    &d[..span],
-                    &d[span..2 * span],
-                    &d[2 * span..3 * span],
-                    &d[3 * span..],
-                );
-                // Bᵀ on the rows: t0 = d0 − d2, t1 = d1 + d2, t2 = d2 − d1, t3 = d1 − d3.
-                let (t0, rest) = t.split_at_mut(span);
-                let (t1, rest) = rest.split_at_mut(span);
-                let (t2, t3) = rest.split_at_mut(span);
                 for col in 0..span {
-                    t0[col] = d0[col] - d2[col];
-                    t1[col] = d1[col] + d2[col];
-                    t2[col] = d2[col] - d1[col];
-                    t3[col] = d1[col] - d3[col];
-                }
-                let first_tile = band_row * tiles_w;
-                for (i, t) in t.chunks_exact(span).enumerate() {
-                    // … and B on the columns 2tx .. 2tx + 3 of each tile.
-                    let start = |j: usize| ((4 * i + j) * geo.c_in + channel) * p + first_tile;
-                    let [s0, s1, s2, s3] = [0, 1, 2, 3].map(start);
-                    for tx in 0..tiles_w {
-                        let (a, b, c, e) = (t[2 * tx], t[2 * tx + 1], t[2 * tx + 2], t[2 * tx + 3]);
-                        inputs[s0 + tx] = a - c;
-                        inputs[s1 + tx] = b + c;
-                        inputs[s2 + tx] = c - b;
-                        inputs[s3 + tx] = b - e;
+                    let line = T::input(std::array::from_fn(|r| d[r * span + col]));
+                    for (i, value) in line.into_iter().enumerate() {
+                        t[i * span + col] = value;
                     }
+                }
+                let first_tile = channel * p + band_row * tiles_w;
+                for (i, t) in t.chunks_exact(span).enumerate() {
+                    for tx in 0..tiles_w {
+                        let line = T::input(std::array::from_fn(|c| t[M * tx + c]));
+                        for (j, value) in line.into_iter().enumerate() {
+                            inputs[(A * i + j) * point_len + first_tile + tx] = value;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Where one band's products lie: `products[ξ][o][p]`, `p` tiles in rows of `tiles_w`.
+#[derive(Debug, Clone, Copy)]
+struct TileGrid {
+    c_out: usize,
+    p: usize,
+    tiles_w: usize,
+}
+
+simd_kernel! {
+    /// `Aᵀ m A` for every tile of output channel `channel`, written into the band's output rows
+    /// `out` (tiles overhanging the output are cut). Whole tile rows at a time (`Aᵀ` combines
+    /// the `A` product rows, `A` then each tile's `A` columns) so the loops vectorise.
+    fn transform_outputs<const M: usize, const A: usize, T: Tiling<M, A>>(
+        products: &[f32],
+        channel: usize,
+        grid: TileGrid,
+        out_w: usize,
+        out: &mut [f32],
+        scratch: &mut Vec<f32>,
+    ) {
+        let TileGrid { c_out, p, tiles_w } = grid;
+        let out_rows = out.len() / out_w;
+        let s = resize(scratch, M * A * tiles_w); // s[a][j][tx]
+        for band_row in 0..p / tiles_w {
+            let m = |point: usize| {
+                &products[(point * c_out + channel) * p + band_row * tiles_w..][..tiles_w]
+            };
+            for j in 0..A {
+                let columns: [&[f32]; A] = std::array::from_fn(|i| m(A * i + j));
+                for tx in 0..tiles_w {
+                    let line = T::output(std::array::from_fn(|i| columns[i][tx]));
+                    for (a, value) in line.into_iter().enumerate() {
+                        s[(a * A + j) * tiles_w + tx] = value;
+                    }
+                }
+            }
+            for a in 0..M {
+                let y = M * band_row + a;
+                if y >= out_rows {
+                    break;
+                }
+                let s = &s[a * A * tiles_w..][..A * tiles_w];
+                let tile_line = |tx: usize| T::output(std::array::from_fn(|j| s[j * tiles_w + tx]));
+                let row = &mut out[y * out_w..][..out_w];
+                let (whole, cut) = row.split_at_mut(out_w / M * M);
+                for (tx, pixels) in whole.chunks_exact_mut(M).enumerate() {
+                    pixels.copy_from_slice(&tile_line(tx));
+                }
+                if !cut.is_empty() {
+                    cut.copy_from_slice(&tile_line(out_w / M)[..cut.len()]);
                 }
             }
         }
@@ -324,61 +550,6 @@ fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f
         let border = (0..pw).chain(pw + w..(w + 2 * pw).min(row.len()));
         for j in border {
             row[j] = src[reflect(j, pw, w)];
-        }
-    }
-}
-
-simd_kernel! {
-    /// `Aᵀ m A` for every tile of one output channel, `Aᵀ = [[1, 1, 1, 0], [0, 1, −1, −1]]`,
-    /// written into the band's output rows `out` (tiles overhanging the output are cut). Whole
-    /// tile rows at a time, so the loops vectorise.
-    fn transform_outputs(
-        products: &[f32],
-        channel: usize,
-        c_out: usize,
-        p: usize,
-        tiles_w: usize,
-        out_w: usize,
-        out: &mut [f32],
-    ) {
-        let out_rows = out.len() / out_w;
-        let mut s = vec![0.0f32; 4 * tiles_w];
-        for band_row in 0..p / tiles_w {
-            let m = |point: usize| {
-                &products[(point * c_out + channel) * p + band_row * tiles_w..][..tiles_w]
-            };
-            for a in 0..2 {
-                let y = 2 * band_row + a;
-                if y >= out_rows {
-                    break;
-                }
-                // Aᵀ on the rows (row a of Aᵀ), for each of the 4 columns j.
-                for (j, s) in s.chunks_exact_mut(tiles_w).enumerate() {
-                    let (m0, m1, m2, m3) = (m(j), m(4 + j), m(8 + j), m(12 + j));
-                    if a == 0 {
-                        for tx in 0..tiles_w {
-                            s[tx] = m0[tx] + m1[tx] + m2[tx];
-                        }
-                    } else {
-                        for tx in 0..tiles_w {
-                            s[tx] = m1[tx] - m2[tx] - m3[tx];
-                        }
-                    }
-                }
-                let (s0, rest) = s.split_at(tiles_w);
-                let (s1, rest) = rest.split_at(tiles_w);
-                let (s2, s3) = rest.split_at(tiles_w);
-                let row = &mut out[y * out_w..][..out_w];
-                let (pairs, last) = row.split_at_mut(out_w / 2 * 2);
-                for (tx, pair) in pairs.chunks_exact_mut(2).enumerate() {
-                    pair[0] = s0[tx] + s1[tx] + s2[tx];
-                    pair[1] = s1[tx] - s2[tx] - s3[tx];
-                }
-                if let Some(value) = last.first_mut() {
-                    let tx = out_w / 2;
-                    *value = s0[tx] + s1[tx] + s2[tx];
-                }
-            }
         }
     }
 }
