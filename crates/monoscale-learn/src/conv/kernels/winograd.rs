@@ -444,9 +444,12 @@ simd_kernel! {
     ) {
         let p = tile_rows.len() * tiles_w;
         let point_len = geo.c_in * p;
-        let span = M * tiles_w + 2; // padded columns the band's tiles read
-        let scratch = resize(scratch, 2 * A * span);
-        let (d, t) = scratch.split_at_mut(A * span);
+        // Padded columns the band's tiles read (M·tiles_w + 2), rounded up to whole phases.
+        let phase_len = tiles_w + 1;
+        let span = M * phase_len;
+        let scratch = resize(scratch, 2 * A * span + span);
+        let (d, rest) = scratch.split_at_mut(A * span);
+        let (t, phases) = rest.split_at_mut(A * span);
         let plane_len = geo.input[0] * geo.input[1];
         for (band_row, ty) in tile_rows.enumerate() {
             for channel in 0..geo.c_in {
@@ -462,10 +465,26 @@ simd_kernel! {
                 }
                 let first_tile = channel * p + band_row * tiles_w;
                 for (i, t) in t.chunks_exact(span).enumerate() {
+                    // Row i's columns split into their M phases (phase q: columns q, q + M,
+                    // …), so that tile tx's A columns are phase c % M at tx + c / M: reads
+                    // contiguous across tiles instead of overlapping strided windows.
+                    for (tx, columns) in t.chunks_exact(M).enumerate() {
+                        for (q, value) in columns.iter().enumerate() {
+                            phases[q * phase_len + tx] = *value;
+                        }
+                    }
+                    let phase: [&[f32]; M] =
+                        std::array::from_fn(|q| &phases[q * phase_len..][..phase_len]);
+                    // The A points of row i as exact-length slices, so that the loop below
+                    // has no bounds checks left and vectorises.
+                    let points = &mut inputs[A * i * point_len..][..A * point_len];
+                    let mut points = points.chunks_exact_mut(point_len);
+                    let mut next = || &mut points.next().expect("A points")[first_tile..][..tiles_w];
+                    let mut dst: [&mut [f32]; A] = std::array::from_fn(|_| next());
                     for tx in 0..tiles_w {
-                        let line = T::input(std::array::from_fn(|c| t[M * tx + c]));
-                        for (j, value) in line.into_iter().enumerate() {
-                            inputs[(A * i + j) * point_len + first_tile + tx] = value;
+                        let line = T::input(std::array::from_fn(|c| phase[c % M][tx + c / M]));
+                        for (dst, value) in dst.iter_mut().zip(line) {
+                            dst[tx] = value;
                         }
                     }
                 }
@@ -503,10 +522,14 @@ simd_kernel! {
             };
             for j in 0..A {
                 let columns: [&[f32]; A] = std::array::from_fn(|i| m(A * i + j));
+                // Rows (a, j) of s for a in 0..M as exact-length slices (no bounds checks in
+                // the loop, so it vectorises).
+                let mut rows = s.chunks_exact_mut(tiles_w).skip(j).step_by(A);
+                let mut dst: [&mut [f32]; M] = std::array::from_fn(|_| rows.next().expect("M rows"));
                 for tx in 0..tiles_w {
                     let line = T::output(std::array::from_fn(|i| columns[i][tx]));
-                    for (a, value) in line.into_iter().enumerate() {
-                        s[(a * A + j) * tiles_w + tx] = value;
+                    for (dst, value) in dst.iter_mut().zip(line) {
+                        dst[tx] = value;
                     }
                 }
             }
@@ -516,10 +539,11 @@ simd_kernel! {
                     break;
                 }
                 let s = &s[a * A * tiles_w..][..A * tiles_w];
-                let tile_line = |tx: usize| T::output(std::array::from_fn(|j| s[j * tiles_w + tx]));
+                let columns: [&[f32]; A] = std::array::from_fn(|j| &s[j * tiles_w..][..tiles_w]);
+                let tile_line = |tx: usize| T::output(std::array::from_fn(|j| columns[j][tx]));
                 let row = &mut out[y * out_w..][..out_w];
                 let (whole, cut) = row.split_at_mut(out_w / M * M);
-                for (tx, pixels) in whole.chunks_exact_mut(M).enumerate() {
+                for (pixels, tx) in whole.chunks_exact_mut(M).zip(0..tiles_w) {
                     pixels.copy_from_slice(&tile_line(tx));
                 }
                 if !cut.is_empty() {
