@@ -636,11 +636,7 @@ simd_kernel! {
             for (i, iy) in touched.clone().enumerate() {
                 let src = &image[(channel * h + iy) * w..][..w];
                 let dst = &mut phases[(channel * touched.len() + i) * row_len..][..row_len];
-                for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
-                    for (value, x) in phase.iter_mut().zip((q..w).step_by(stride)) {
-                        *value = src[x];
-                    }
-                }
+                split_phases(src, stride, dst);
             }
         }
         let n = rows.len() * out_w;
@@ -664,6 +660,34 @@ simd_kernel! {
                     dst_row[first..last].copy_from_slice(&phases[start..start + (last - first)]);
                 }
             }
+        }
+    }
+}
+
+/// Splits the row `src` into its `stride` column phases, one after the other in `dst`
+/// (phase `q`: columns `q, q + s, q + 2s, …`, each `⌈W / s⌉` long, zero past the row). Stride 2
+/// (every strided layer of the nets) as pairs, which vectorises; others element by element.
+/// Inlined into [`im2col_strided`]'s [`simd_kernel!`] clones.
+#[inline(always)]
+fn split_phases(src: &[f32], stride: usize, dst: &mut [f32]) {
+    let phase_len = src.len().div_ceil(stride);
+    if stride == 2 {
+        let (even, odd) = dst.split_at_mut(phase_len);
+        let pairs = src.chunks_exact(2);
+        if let [last] = pairs.remainder() {
+            even[phase_len - 1] = *last;
+            odd[phase_len - 1] = 0.0;
+        }
+        for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(pairs) {
+            *e = pair[0];
+            *o = pair[1];
+        }
+        return;
+    }
+    for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
+        phase.fill(0.0);
+        for (value, x) in phase.iter_mut().zip((q..src.len()).step_by(stride)) {
+            *value = src[x];
         }
     }
 }
