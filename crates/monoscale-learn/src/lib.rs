@@ -10,6 +10,7 @@ pub mod device;
 pub mod geometry;
 pub mod losses;
 pub mod nets;
+pub mod norm;
 pub mod pool;
 pub mod scale;
 

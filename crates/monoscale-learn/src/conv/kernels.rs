@@ -94,17 +94,21 @@ impl Activation {
     /// respect to the convolution's output, using only `y`: ReLU passes where `y > 0`; ELU's
     /// derivative is 1 for `y > 0` and `alpha·exp(x) = y + alpha` elsewhere.
     pub fn backward_in_place(self, activated: &[f32], grad: &mut [f32]) {
-        match self {
-            Self::Identity => {}
-            Self::Relu => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
-                if y <= 0.0 {
-                    *g = 0.0;
-                }
+        activation_backward(self, activated, grad);
+    }
+}
+
+simd_kernel! {
+    /// [`Activation::backward_in_place`]'s loop (selects, not conditional stores, so it
+    /// vectorises).
+    fn activation_backward(activation: Activation, activated: &[f32], grad: &mut [f32]) {
+        match activation {
+            Activation::Identity => {}
+            Activation::Relu => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
+                *g = if y <= 0.0 { 0.0 } else { *g };
             }),
-            Self::Elu { alpha } => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
-                if y <= 0.0 {
-                    *g *= y + alpha;
-                }
+            Activation::Elu { alpha } => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
+                *g = if y <= 0.0 { *g * (y + alpha) } else { *g };
             }),
         }
     }

@@ -13,6 +13,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
 use crate::conv::{self, Activation};
+use crate::norm;
 use crate::pool::{PoolSpec, max_pool2d};
 
 /// Output widths of the stem and of `layer1..4` in torchvision's resnet18.
@@ -201,14 +202,14 @@ impl ResNet18Encoder {
 /// or the layer frozen: burn's own rule in `BatchNorm::forward`) it is an affine map per
 /// channel, folded into the convolution: weight·γ/σ and bias β + (b − μ)·γ/σ with
 /// σ = √(running_var + ε), one kernel pass with the activation fused instead of three.
+/// Training with batch statistics goes through `norm::batch_norm` (the activation fused).
 ///
 /// # Shapes
 /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, H_out, W_out]`.
 fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
     let batch_statistics = x.device().is_autodiff() && bn.training.val().is_enabled();
     if batch_statistics {
-        let y = bn.forward(conv::forward(conv, x, Activation::Identity));
-        return conv::activate(y, activation);
+        return norm::batch_norm(bn, conv::forward(conv, x, Activation::Identity), activation);
     }
     let [c_out, _, _, _] = conv.weight.dims();
     let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt(); // [C_out]

@@ -1,0 +1,171 @@
+//! The fused training batch norm ([`super::kernels`]) as a burn backend extension: a forward
+//! op on Flex and, on `Autodiff<Flex>`, the same forward recorded with a backward step that
+//! returns the input, `γ` and `β` gradients in two passes (burn-flex composes both directions
+//! out of transposes, reductions and broadcasts).
+
+use burn::backend::TensorMetadata;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, AutodiffBackend, Backend, Flex, backend_extension};
+use burn_flex::FlexTensor;
+
+use super::kernels::{
+    BatchStatistics, NormShape, batch_norm_train_backward, batch_norm_train_forward,
+};
+use crate::conv::Activation;
+use crate::flex_values::{f32_values, from_values};
+
+/// Backends that run [`super::batch_norm`]'s training path through the fused kernels.
+#[backend_extension(Flex, Autodiff)]
+pub trait FusedBatchNormBackend: Backend {
+    /// `activation(batch_norm(x))` with the batch's statistics, and those statistics.
+    ///
+    /// # Shapes
+    /// `x`: `[B, C, H, W]`, `gamma`, `beta`: `[C]`; returns the output (`x`'s shape), the
+    /// mean and the biased variance (`[C]`).
+    fn fused_batch_norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+        activation: Activation,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+}
+
+impl FusedBatchNormBackend for Flex {
+    fn fused_batch_norm_train(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        epsilon: f64,
+        activation: Activation,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let (shape, dims) = norm_shape(&x);
+        let (out, stats) = batch_norm_train_forward(
+            shape,
+            &f32_values(&x),
+            &f32_values(&gamma),
+            &f32_values(&beta),
+            epsilon,
+            activation,
+        );
+        let channels = [shape.channels];
+        (
+            from_values(out, dims),
+            from_values(stats.mean, channels),
+            from_values(stats.variance, channels),
+        )
+    }
+}
+
+impl<C: CheckpointStrategy> FusedBatchNormBackend for Autodiff<Flex, C> {
+    fn fused_batch_norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+        activation: Activation,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let nodes = [x.node(), gamma.node(), beta.node()];
+        let (out, mean, variance) = Flex::fused_batch_norm_train(
+            x.primitive().clone(),
+            gamma.primitive().clone(),
+            beta.primitive().clone(),
+            epsilon,
+            activation,
+        );
+        // The statistics only feed the running averages: untracked.
+        let statistics = || {
+            (
+                <Self as AutodiffBackend>::from_inner(mean.clone()),
+                <Self as AutodiffBackend>::from_inner(variance.clone()),
+            )
+        };
+        match FusedBatchNormStep
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let saved = SavedBatchNorm {
+                    x: x.into_primitive(),
+                    gamma: gamma.into_primitive(),
+                    beta: beta.into_primitive(),
+                    stats: BatchStatistics {
+                        mean: f32_values(&mean).into_owned(),
+                        variance: f32_values(&variance).into_owned(),
+                    },
+                    epsilon,
+                    activation,
+                };
+                let (mean, variance) = statistics();
+                (prep.finish(saved, out), mean, variance)
+            }
+            OpsKind::UnTracked(prep) => {
+                let (mean, variance) = statistics();
+                (prep.finish(out), mean, variance)
+            }
+        }
+    }
+}
+
+/// What the backward step needs: the forward's input and parameters (shared, not copied),
+/// its statistics, `ε` and the activation.
+#[derive(Debug, Clone)]
+struct SavedBatchNorm {
+    x: FlexTensor,
+    gamma: FlexTensor,
+    beta: FlexTensor,
+    stats: BatchStatistics,
+    epsilon: f64,
+    activation: Activation,
+}
+
+/// Backward step of the fused batch norm: input, `γ` and `β` gradients for the parents that
+/// need them.
+#[derive(Debug)]
+struct FusedBatchNormStep;
+
+impl Backward<Flex, 3> for FusedBatchNormStep {
+    type State = SavedBatchNorm;
+
+    fn backward(self, ops: Ops<SavedBatchNorm, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_gamma, node_beta] = ops.parents;
+        let grad_out = grads.consume::<Flex>(&ops.node);
+        let saved = ops.state;
+        let (shape, dims) = norm_shape(&saved.x);
+        let (grad_x, grad_gamma, grad_beta) = batch_norm_train_backward(
+            shape,
+            &f32_values(&saved.x),
+            (&f32_values(&saved.gamma), &f32_values(&saved.beta)),
+            &saved.stats,
+            (saved.epsilon, saved.activation),
+            &f32_values(&grad_out),
+        );
+        let channels = [shape.channels];
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, from_values(grad_x, dims));
+        }
+        if let Some(node) = node_gamma {
+            grads.register::<Flex>(node.id, from_values(grad_gamma, channels));
+        }
+        if let Some(node) = node_beta {
+            grads.register::<Flex>(node.id, from_values(grad_beta, channels));
+        }
+    }
+}
+
+/// The kernels' shape of `x` (`[B, C, H, W]`, checked by `norm::batch_norm`) and its dims.
+fn norm_shape(x: &FlexTensor) -> (NormShape, [usize; 4]) {
+    let dims: [usize; 4] = x.shape().dims();
+    let [batch, channels, h, w] = dims;
+    let shape = NormShape {
+        batch,
+        channels,
+        plane: h * w,
+    };
+    (shape, dims)
+}

@@ -1,0 +1,263 @@
+//! Batch normalisation with the batch's own statistics (training), optionally followed by a
+//! ReLU, on contiguous NCHW `f32` slices: the forward pass and its gradients. Per channel `c`
+//! over its `N = B·H·W` values: `μ`, the biased variance `σ²`, `x̂ = (x − μ)/√(σ² + ε)`,
+//! `y = act(γ·x̂ + β)`; backward, with `g` the output gradient through the activation,
+//! `∂β = Σg`, `∂γ = Σg·x̂`, `∂x = γ/√(σ² + ε) · (g − Σg/N − x̂·Σg·x̂/N)` (Ioffe & Szegedy
+//! 2015).
+//!
+//! Two passes for the statistics (mean, then squared deviations: no cancellation) and one to
+//! normalise; two for the backward (the sums, then `∂x`). Sums are accumulated in `f64`
+//! blocks. Channels and planes are spread over the thread pool.
+
+use rayon::prelude::*;
+
+use crate::conv::Activation;
+
+/// Shape of the normalised tensor, `[B, C, H·W]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NormShape {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Channels (each normalised on its own).
+    pub channels: usize,
+    /// Values per channel and image (`H·W`).
+    pub plane: usize,
+}
+
+impl NormShape {
+    fn samples(&self) -> usize {
+        self.batch * self.plane
+    }
+
+    /// The planes of channel `c`, one per image.
+    fn channel_planes<'a>(&self, values: &'a [f32], c: usize) -> impl Iterator<Item = &'a [f32]> {
+        let (plane, channels) = (self.plane, self.channels);
+        (0..self.batch).map(move |b| &values[(b * channels + c) * plane..][..plane])
+    }
+}
+
+/// The batch statistics of every channel: mean and biased variance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchStatistics {
+    /// `μ` per channel.
+    pub mean: Vec<f32>,
+    /// `σ²` per channel (biased: divided by `N`).
+    pub variance: Vec<f32>,
+}
+
+/// Per channel `γ/√(σ² + ε)` and `β − μ·γ/√(σ² + ε)`: `γ·x̂ + β = x·scale + shift`.
+fn affine(stats: &BatchStatistics, gamma: &[f32], beta: &[f32], epsilon: f64) -> Vec<(f32, f32)> {
+    (0..gamma.len())
+        .map(|c| {
+            let inv_std = 1.0 / (f64::from(stats.variance[c]) + epsilon).sqrt();
+            let scale = f64::from(gamma[c]) * inv_std;
+            let shift = f64::from(beta[c]) - f64::from(stats.mean[c]) * scale;
+            (scale as f32, shift as f32)
+        })
+        .collect()
+}
+
+/// Forward: `act(γ·x̂ + β)` and the batch statistics. `x` is `[B, C, H·W]`, `gamma` and
+/// `beta` `[C]`, `epsilon > 0`; `activation` is `Identity` or `Relu`.
+pub fn batch_norm_train_forward(
+    shape: NormShape,
+    x: &[f32],
+    gamma: &[f32],
+    beta: &[f32],
+    epsilon: f64,
+    activation: Activation,
+) -> (Vec<f32>, BatchStatistics) {
+    let samples = shape.samples().max(1) as f64;
+    let (mean, variance): (Vec<f32>, Vec<f32>) = (0..shape.channels)
+        .into_par_iter()
+        .map(|c| {
+            let mean = shape
+                .channel_planes(x, c)
+                .map(|p| sum_shifted(p, 0.0, 1))
+                .sum::<f64>()
+                / samples;
+            let squares = shape
+                .channel_planes(x, c)
+                .map(|p| sum_shifted(p, mean as f32, 2))
+                .sum::<f64>();
+            (mean as f32, (squares / samples) as f32)
+        })
+        .unzip();
+    let stats = BatchStatistics { mean, variance };
+    let affine = affine(&stats, gamma, beta, epsilon);
+    let mut out = vec![0.0f32; x.len()];
+    out.par_chunks_mut(shape.plane.max(1))
+        .zip(x.par_chunks(shape.plane.max(1)))
+        .enumerate()
+        .for_each(|(p, (out, x))| {
+            let (scale, shift) = affine[p % shape.channels];
+            normalize_plane(x, scale, shift, activation == Activation::Relu, out);
+        });
+    (out, stats)
+}
+
+/// Gradients `(∂x, ∂γ, ∂β)` from the output gradient `grad_out` (`[B, C, H·W]`), for the
+/// forward of the same `x`, `gamma`, `beta`, `epsilon` and `activation` that gave `stats`.
+/// The ReLU's mask is recomputed from `x` with the forward's own arithmetic.
+pub fn batch_norm_train_backward(
+    shape: NormShape,
+    x: &[f32],
+    (gamma, beta): (&[f32], &[f32]),
+    stats: &BatchStatistics,
+    (epsilon, activation): (f64, Activation),
+    grad_out: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let affine = affine(stats, gamma, beta, epsilon);
+    let relu = activation == Activation::Relu;
+    // Σg and Σg·(x − μ) per channel; Σg·x̂ = Σg·(x − μ)·inv_std.
+    let sums: Vec<(f64, f64)> = (0..shape.channels)
+        .into_par_iter()
+        .map(|c| {
+            let (scale, shift) = affine[c];
+            shape
+                .channel_planes(x, c)
+                .zip(shape.channel_planes(grad_out, c))
+                .map(|(x, g)| gradient_sums(x, g, stats.mean[c], scale, shift, relu))
+                .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))
+        })
+        .collect();
+    let samples = shape.samples().max(1) as f64;
+    let inv_std: Vec<f64> = stats
+        .variance
+        .iter()
+        .map(|v| 1.0 / (f64::from(*v) + epsilon).sqrt())
+        .collect();
+    let grad_beta: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
+    let grad_gamma: Vec<f32> = sums
+        .iter()
+        .zip(&inv_std)
+        .map(|(s, i)| (s.1 * i) as f32)
+        .collect();
+    // ∂x = scale·g − scale·Σg/N − (x − μ)·scale·inv_std·Σg·(x − μ)·inv_std/N, per channel as
+    // `scale·g + a·x + b`.
+    let coefficients: Vec<(f32, f32, f32)> = (0..shape.channels)
+        .map(|c| {
+            let scale = f64::from(affine[c].0);
+            let slope = -scale * inv_std[c] * inv_std[c] * sums[c].1 / samples;
+            let offset = -scale * sums[c].0 / samples - slope * f64::from(stats.mean[c]);
+            (scale as f32, slope as f32, offset as f32)
+        })
+        .collect();
+    let mut grad_x = vec![0.0f32; x.len()];
+    grad_x
+        .par_chunks_mut(shape.plane.max(1))
+        .zip(x.par_chunks(shape.plane.max(1)))
+        .zip(grad_out.par_chunks(shape.plane.max(1)))
+        .enumerate()
+        .for_each(|(p, ((dx, x), g))| {
+            let c = p % shape.channels;
+            let (scale, shift) = affine[c];
+            input_gradient_plane(x, g, (scale, shift, relu), coefficients[c], dx);
+        });
+    (grad_x, grad_gamma, grad_beta)
+}
+
+/// `Σ (v − shift)^power` (power 1 or 2) in `f64` over blocks of 4096 `f32` lane sums.
+fn sum_shifted(values: &[f32], shift: f32, power: u32) -> f64 {
+    values
+        .chunks(4096)
+        .map(|block| f64::from(block_sum(block, shift, power == 2)))
+        .sum()
+}
+
+simd_kernel! {
+    /// `Σ (v − shift)` or `Σ (v − shift)²` of one block in 16 `f32` lanes.
+    fn block_sum(block: &[f32], shift: f32, square: bool) -> f32 {
+        const LANES: usize = 16;
+        let term = |v: f32| {
+            let d = v - shift;
+            if square { d * d } else { d }
+        };
+        let mut partial = [0.0f32; LANES];
+        let chunks = block.chunks_exact(LANES);
+        let tail: f32 = chunks.remainder().iter().map(|v| term(*v)).sum();
+        for chunk in chunks {
+            for lane in 0..LANES {
+                partial[lane] += term(chunk[lane]);
+            }
+        }
+        partial.iter().sum::<f32>() + tail
+    }
+}
+
+simd_kernel! {
+    /// `out = act(x·scale + shift)` for one plane (ReLU written so that a NaN passes).
+    fn normalize_plane(x: &[f32], scale: f32, shift: f32, relu: bool, out: &mut [f32]) {
+        for (o, v) in out.iter_mut().zip(x) {
+            let y = v * scale + shift;
+            *o = if relu && y < 0.0 { 0.0 } else { y };
+        }
+    }
+}
+
+/// `(Σg, Σg·(x − μ))` over one plane, `g` the output gradient through the ReLU mask when
+/// `relu` (zero where the forward's output was ≤ 0).
+fn gradient_sums(
+    x: &[f32],
+    g: &[f32],
+    mean: f32,
+    scale: f32,
+    shift: f32,
+    relu: bool,
+) -> (f64, f64) {
+    x.chunks(4096)
+        .zip(g.chunks(4096))
+        .map(|(x, g)| {
+            let (a, b) = block_gradient_sums(x, g, mean, (scale, shift, relu));
+            (f64::from(a), f64::from(b))
+        })
+        .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
+/// The gradient through the activation at one value: `g`, or 0 where the ReLU's output
+/// `x·scale + shift` was ≤ 0 (the forward's arithmetic, so the mask is the forward's).
+#[inline(always)]
+fn masked(x: f32, g: f32, (scale, shift, relu): (f32, f32, bool)) -> f32 {
+    if relu && x * scale + shift <= 0.0 {
+        0.0
+    } else {
+        g
+    }
+}
+
+simd_kernel! {
+    /// [`gradient_sums`] of one block in 16 `f32` lanes.
+    fn block_gradient_sums(x: &[f32], g: &[f32], mean: f32, act: (f32, f32, bool)) -> (f32, f32) {
+        const LANES: usize = 16;
+        let (mut sum_g, mut sum_gx) = ([0.0f32; LANES], [0.0f32; LANES]);
+        let (xs, gs) = (x.chunks_exact(LANES), g.chunks_exact(LANES));
+        let mut tail = (0.0f32, 0.0f32);
+        for (x, g) in xs.remainder().iter().zip(gs.remainder()) {
+            let g = masked(*x, *g, act);
+            tail = (tail.0 + g, tail.1 + g * (x - mean));
+        }
+        for (x, g) in xs.zip(gs) {
+            for lane in 0..LANES {
+                let gm = masked(x[lane], g[lane], act);
+                sum_g[lane] += gm;
+                sum_gx[lane] += gm * (x[lane] - mean);
+            }
+        }
+        (sum_g.iter().sum::<f32>() + tail.0, sum_gx.iter().sum::<f32>() + tail.1)
+    }
+}
+
+simd_kernel! {
+    /// `∂x = scale·g + slope·x + offset` for one plane, `g` through the ReLU mask.
+    fn input_gradient_plane(
+        x: &[f32],
+        g: &[f32],
+        act: (f32, f32, bool),
+        (scale, slope, offset): (f32, f32, f32),
+        dx: &mut [f32],
+    ) {
+        for ((d, x), g) in dx.iter_mut().zip(x).zip(g) {
+            *d = scale * masked(*x, *g, act) + slope * x + offset;
+        }
+    }
+}

@@ -1,0 +1,160 @@
+//! Batch normalisation for the ResNet encoder while training: on the Flex CPU backend (with
+//! or without autodiff) a fused kernel that normalises with the batch's statistics, applies
+//! the following ReLU in the same pass and has its own two-pass backward ([`kernels`]);
+//! everywhere else, and at inference (where `nets::resnet` folds the running statistics into
+//! the convolution), burn's `BatchNorm`. The running statistics are updated as burn updates
+//! them.
+//!
+//! Why: burn-flex's training batch norm (forward + backward) took 46 ms for the stem's
+//! 64-channel 96x320 map at batch 3 and about 140 ms over the encoder, 8 % of a training
+//! step; README "Networks" has the measurements.
+
+mod flex;
+mod kernels;
+
+use burn::backend::{Dispatch, DispatchDevice};
+use burn::nn::BatchNorm;
+use burn::tensor::{DType, Tensor};
+
+use crate::conv::{self, Activation};
+use flex::FusedBatchNormBackend;
+
+/// `activation(bn(x))` as burn's `BatchNorm::forward` followed by the activation computes it
+/// (batch statistics and a running-statistics update when training on an autodiff device,
+/// running statistics otherwise); the fused kernel when that is the training path on Flex
+/// with `f32` values and an `Identity` or `Relu` activation.
+///
+/// # Shapes
+/// `x`: `[B, C, H, W]` with `C` the norm's features; returns `x`'s shape.
+pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
+    if !runs_fused(bn, &x, activation) {
+        return conv::activate(bn.forward(x), activation);
+    }
+    let (out, mean, variance) = <Dispatch as FusedBatchNormBackend>::fused_batch_norm_train(
+        x.into_dispatch(),
+        bn.gamma.val().into_dispatch(),
+        bn.beta.val().into_dispatch(),
+        bn.epsilon,
+        activation,
+    );
+    let [mean, variance] = [mean, variance].map(Tensor::<1>::from_dispatch);
+    // burn's update: running ← (1 − momentum)·running + momentum·batch statistic.
+    let momentum = bn.momentum;
+    let blend = |running: Tensor<1>, batch: Tensor<1>| {
+        running
+            .mul_scalar(1.0 - momentum)
+            .add(batch.detach().mul_scalar(momentum))
+            .detach()
+    };
+    let device = mean.device();
+    let running_mean = bn.running_mean.value_sync().to_device(&device);
+    let running_var = bn.running_var.value_sync().to_device(&device);
+    bn.running_mean.update(blend(running_mean, mean));
+    bn.running_var.update(blend(running_var, variance));
+    Tensor::from_dispatch(out)
+}
+
+/// True for the training path (autodiff device, norm not frozen) on Flex with `f32` values,
+/// matching features and an activation the kernel fuses.
+fn runs_fused(bn: &BatchNorm, x: &Tensor<4>, activation: Activation) -> bool {
+    let on_flex = matches!(x.device().inner().as_dispatch(), DispatchDevice::Flex(_));
+    let training = x.device().is_autodiff() && bn.training.val().is_enabled();
+    let [features] = bn.gamma.dims();
+    on_flex
+        && training
+        && x.dtype() == DType::F32
+        && x.dims()[1] == features
+        && matches!(activation, Activation::Identity | Activation::Relu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::BatchNormConfig;
+    use burn::tensor::{Device, Distribution};
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn assert_close(ours: &[f32], burns: &[f32], what: &str) {
+        assert_eq!(ours.len(), burns.len(), "{what}");
+        for (i, (a, b)) in ours.iter().zip(burns).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-4 * b.abs().max(1.0),
+                "{what}[{i}]: {a} vs {b}"
+            );
+        }
+    }
+
+    /// Output, the gradients of x, γ and β, and the running statistics after the step equal
+    /// burn's `BatchNorm` (+ ReLU) on Flex through autodiff, with and without the ReLU, for a
+    /// batch of 3 and of 1, with γ and β away from their initial 1 and 0.
+    #[test]
+    fn fused_training_batch_norm_equals_burns() {
+        let device = Device::flex().autodiff();
+        for (shape, activation) in [
+            ([3, 4, 5, 7], Activation::Relu),
+            ([3, 4, 5, 7], Activation::Identity),
+            ([1, 6, 8, 9], Activation::Relu),
+        ] {
+            let channels = shape[1];
+            let random =
+                |lo, hi| Tensor::<1>::random([channels], Distribution::Uniform(lo, hi), &device);
+            let (gamma, beta) = (random(0.5, 2.0), random(-0.5, 0.5));
+            let x = Tensor::<4>::random(shape, Distribution::Uniform(-2.0, 3.0), &device);
+            let weights = Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), &device);
+            let run = |fused: bool| {
+                // A fresh norm per run: clones share their running statistics.
+                let mut bn = BatchNormConfig::new(channels).init(&device);
+                bn.gamma = burn::module::Param::from_tensor(gamma.clone());
+                bn.beta = burn::module::Param::from_tensor(beta.clone());
+                let x = x.clone().detach().require_grad();
+                let y = if fused {
+                    assert!(runs_fused(&bn, &x, activation));
+                    batch_norm(&bn, x.clone(), activation)
+                } else {
+                    conv::activate(bn.forward(x.clone()), activation)
+                };
+                let grads = (y.clone() * weights.clone()).sum().backward();
+                [
+                    values(y),
+                    values(x.grad(&grads).unwrap()),
+                    values(bn.gamma.grad(&grads).unwrap()),
+                    values(bn.beta.grad(&grads).unwrap()),
+                    values(bn.running_mean.value_sync()),
+                    values(bn.running_var.value_sync()),
+                ]
+            };
+            let (ours, reference) = (run(true), run(false));
+            let names = [
+                "output",
+                "x grad",
+                "gamma grad",
+                "beta grad",
+                "running mean",
+                "running var",
+            ];
+            for ((ours, reference), name) in ours.iter().zip(&reference).zip(names) {
+                assert_close(
+                    ours,
+                    reference,
+                    &format!("{name} for {shape:?} {activation:?}"),
+                );
+            }
+        }
+    }
+
+    /// Off the training path (plain Flex, i.e. inference) the running statistics are used, as
+    /// in burn, and nothing is updated.
+    #[test]
+    fn inference_uses_the_running_statistics() {
+        let device = Device::flex();
+        let bn = BatchNormConfig::new(2).init(&device);
+        let x = Tensor::<4>::random([2, 2, 3, 3], Distribution::Uniform(-1.0, 1.0), &device);
+        assert!(!runs_fused(&bn, &x, Activation::Relu));
+        let y = batch_norm(&bn, x.clone(), Activation::Identity);
+        assert_close(&values(y), &values(bn.forward(x)), "inference output");
+        assert_eq!(values(bn.running_mean.value_sync()), [0.0, 0.0]);
+    }
+}
