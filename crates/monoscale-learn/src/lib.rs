@@ -13,5 +13,6 @@ pub mod nets;
 pub mod norm;
 pub mod pool;
 pub mod scale;
+pub mod upsample;
 
 mod flex_values;

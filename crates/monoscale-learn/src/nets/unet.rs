@@ -7,12 +7,11 @@
 use burn::module::Module;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use burn::tensor::{Device, Tensor};
 
 use super::resnet::EncoderFeatures;
 use crate::conv::{self, Activation, Border, ConvSpec};
+use crate::upsample::upsample_nearest_x2;
 
 /// The decoder's activation: ELU with PyTorch's default alpha, as in the reference decoder.
 const DECODER_ELU: Activation = Activation::Elu { alpha: 1.0 };
@@ -111,45 +110,17 @@ impl UNetDecoder {
         let mut x = f4; // [B, c4, H/32, W/32]
         for level in &self.levels {
             x = level.conv_in.forward(x, DECODER_ELU); // [B, c_out, h, w]
-            x = upsample_nearest_x2(x); // [B, c_out, 2h, 2w]
-            if let Some(Some(skip)) = skips.next() {
-                x = x + skip; // skips added, not concatenated
-            }
+            // Skips added, not concatenated, in the upsampling's pass.
+            x = upsample_nearest_x2(x, skips.next().flatten()); // [B, c_out, 2h, 2w]
             x = level.conv_out.forward(x, DECODER_ELU); // [B, c_out, 2h, 2w]
         }
         x
     }
 }
 
-/// Nearest-neighbour x2 upsampling.
-///
-/// # Shapes
-/// `x`: `[B, C, H, W]`; returns `[B, C, 2H, 2W]`.
-fn upsample_nearest_x2(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, h, w] = x.dims();
-    interpolate(
-        x,
-        InterpolateOptions::new(InterpolateMode::Nearest).with_output_size([2 * h, 2 * w]),
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn nearest_upsampling_repeats_each_pixel_twice_each_way() {
-        let device = Device::flex();
-        let x = Tensor::<4>::from_floats([[[[1.0, 2.0], [3.0, 4.0]]]], &device);
-        let y: Vec<f32> = upsample_nearest_x2(x)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let expected = [
-            1.0, 1.0, 2.0, 2.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0, 4.0, 4.0, 3.0, 3.0, 4.0, 4.0,
-        ];
-        assert_eq!(y, expected);
-    }
 
     #[test]
     fn reflection_padding_keeps_the_size_and_reflects_the_border() {
