@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod losses;
 pub mod nets;
 pub mod norm;
+pub mod optim;
 pub mod pool;
 pub mod scale;
 pub mod upsample;

@@ -13,7 +13,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor};
 use clap::{Args, Subcommand};
 use monoscale_learn::device::DeviceSpec;
@@ -21,6 +21,7 @@ use monoscale_learn::nets::{
     DepthNet, DepthNetConfig, EgomotionNet, EgomotionNetConfig, ResNet18EncoderConfig,
     load_imagenet_weights, trainable_param_count,
 };
+use monoscale_learn::optim::FusedAdamConfig;
 use serde_json::{Value, json};
 
 /// What to benchmark.
@@ -166,9 +167,10 @@ fn time_training(args: &NetsBenchArgs, device: &Device) -> anyhow::Result<f64> {
     let pair_t = Tensor::cat(vec![targets.clone(), sources.clone()], 0); // forward, inverse
     let pair_s = Tensor::cat(vec![sources, targets], 0);
     let pair_flow = Tensor::random([4, 2, h, w], Distribution::Normal(0.0, 1.0), &device);
-    // Adam with PyTorch's epsilon (burn's default is 1e-5) and the paper's learning rates.
-    let mut depth_optim = AdamConfig::new().with_epsilon(1e-8).init();
-    let mut ego_optim = AdamConfig::new().with_epsilon(1e-8).init();
+    // The nets' Adam (PyTorch's defaults, one pass per parameter on Flex) and the paper's
+    // learning rates.
+    let mut depth_optim = FusedAdamConfig::new().init();
+    let mut ego_optim = FusedAdamConfig::new().init();
     best_seconds(args.train_iters, || {
         let (depth, ego) = nets.take().context("nets lost by a failed step")?;
         let disparity = depth.forward(frames.clone())?.disparity;
