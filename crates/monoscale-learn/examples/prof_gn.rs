@@ -26,7 +26,7 @@ fn main() {
             let mut best = f64::INFINITY;
             for _ in 0..5 {
                 let t = Instant::now();
-                let y = burn::tensor::activation::relu(gn.forward(x.clone()));
+                let y = if std::env::var("FUSED").is_ok() { monoscale_learn::norm::group_norm(&gn, x.clone(), monoscale_learn::conv::Activation::Relu) } else { burn::tensor::activation::relu(gn.forward(x.clone())) };
                 if ad {
                     let g = y.sum().backward();
                     x.grad(&g).unwrap().into_data();

@@ -8,12 +8,12 @@ use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{GroupNorm, GroupNormConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
 use crate::conv::{self, Activation};
+use crate::norm;
 
 /// Kernel sizes of the 7 blocks.
 const KERNELS: [usize; 7] = [7, 5, 3, 3, 3, 3, 3];
@@ -130,7 +130,7 @@ impl WsConvBlock {
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let weight = standardize_weight(self.conv.weight.val()); // [O, I, k, k]
         let y = conv::forward_with(&self.conv, x, weight, None, Activation::Identity); // [B, O, H/2, W/2]
-        relu(self.norm.forward(y))
+        norm::group_norm(&self.norm, y, Activation::Relu)
     }
 }
 

@@ -1,5 +1,5 @@
-//! The fused training batch norm ([`super::kernels`]) as a burn backend extension: a forward
-//! op on Flex and, on `Autodiff<Flex>`, the same forward recorded with a backward step that
+//! The fused batch and group norms ([`super::kernels`]) as a burn backend extension: forward
+//! ops on Flex and, on `Autodiff<Flex>`, the same forwards recorded with a backward step that
 //! returns the input, `γ` and `β` gradients in two passes (burn-flex composes both directions
 //! out of transposes, reductions and broadcasts).
 
@@ -14,13 +14,15 @@ use burn_flex::FlexTensor;
 
 use super::kernels::{
     BatchStatistics, NormShape, batch_norm_train_backward, batch_norm_train_forward,
+    group_norm_backward, group_norm_forward,
 };
 use crate::conv::Activation;
 use crate::flex_values::{f32_values, from_values};
 
-/// Backends that run [`super::batch_norm`]'s training path through the fused kernels.
+/// Backends that run [`super::batch_norm`]'s training path and [`super::group_norm`] through
+/// the fused kernels.
 #[backend_extension(Flex, Autodiff)]
-pub trait FusedBatchNormBackend: Backend {
+pub trait FusedNormBackend: Backend {
     /// `activation(batch_norm(x))` with the batch's statistics, and those statistics.
     ///
     /// # Shapes
@@ -33,9 +35,23 @@ pub trait FusedBatchNormBackend: Backend {
         epsilon: f64,
         activation: Activation,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+
+    /// `activation(group_norm(x))` with `groups` groups of consecutive channels.
+    ///
+    /// # Shapes
+    /// `x`: `[B, C, H, W]` with `C` a multiple of `groups`, `gamma`, `beta`: `[C]`; returns
+    /// `x`'s shape.
+    fn fused_group_norm(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        groups: usize,
+        epsilon: f64,
+        activation: Activation,
+    ) -> FloatTensor<Self>;
 }
 
-impl FusedBatchNormBackend for Flex {
+impl FusedNormBackend for Flex {
     fn fused_batch_norm_train(
         x: FlexTensor,
         gamma: FlexTensor,
@@ -59,9 +75,24 @@ impl FusedBatchNormBackend for Flex {
             from_values(stats.variance, channels),
         )
     }
+
+    fn fused_group_norm(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        groups: usize,
+        epsilon: f64,
+        activation: Activation,
+    ) -> FlexTensor {
+        let (shape, dims) = norm_shape(&x);
+        let affine = (&*f32_values(&gamma), &*f32_values(&beta));
+        let (out, _) =
+            group_norm_forward(shape, groups, &f32_values(&x), affine, epsilon, activation);
+        from_values(out, dims)
+    }
 }
 
-impl<C: CheckpointStrategy> FusedBatchNormBackend for Autodiff<Flex, C> {
+impl<C: CheckpointStrategy> FusedNormBackend for Autodiff<Flex, C> {
     fn fused_batch_norm_train(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
@@ -84,13 +115,10 @@ impl<C: CheckpointStrategy> FusedBatchNormBackend for Autodiff<Flex, C> {
                 <Self as AutodiffBackend>::from_inner(variance.clone()),
             )
         };
-        match FusedBatchNormStep
-            .prepare::<C>(nodes)
-            .compute_bound()
-            .stateful()
-        {
+        match FusedNormStep.prepare::<C>(nodes).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let saved = SavedBatchNorm {
+                let saved = SavedNorm {
+                    groups: None,
                     x: x.into_primitive(),
                     gamma: gamma.into_primitive(),
                     beta: beta.into_primitive(),
@@ -110,12 +138,58 @@ impl<C: CheckpointStrategy> FusedBatchNormBackend for Autodiff<Flex, C> {
             }
         }
     }
+
+    fn fused_group_norm(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        groups: usize,
+        epsilon: f64,
+        activation: Activation,
+    ) -> FloatTensor<Self> {
+        let nodes = [x.node(), gamma.node(), beta.node()];
+        let prep = match FusedNormStep.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep,
+            OpsKind::UnTracked(prep) => {
+                let out = Flex::fused_group_norm(
+                    x.into_primitive(),
+                    gamma.into_primitive(),
+                    beta.into_primitive(),
+                    groups,
+                    epsilon,
+                    activation,
+                );
+                return prep.finish(out);
+            }
+        };
+        let (x, gamma, beta) = (
+            x.into_primitive(),
+            gamma.into_primitive(),
+            beta.into_primitive(),
+        );
+        let (shape, dims) = norm_shape(&x);
+        let affine = (&*f32_values(&gamma), &*f32_values(&beta));
+        let (out, stats) =
+            group_norm_forward(shape, groups, &f32_values(&x), affine, epsilon, activation);
+        let saved = SavedNorm {
+            groups: Some(groups),
+            x,
+            gamma,
+            beta,
+            stats,
+            epsilon,
+            activation,
+        };
+        prep.finish(saved, from_values(out, dims))
+    }
 }
 
-/// What the backward step needs: the forward's input and parameters (shared, not copied),
-/// its statistics, `ε` and the activation.
+/// What the backward step needs: which norm (`groups`: `None` for the batch norm), the
+/// forward's input and parameters (shared, not copied), its statistics (per channel, or per
+/// image and group), `ε` and the activation.
 #[derive(Debug, Clone)]
-struct SavedBatchNorm {
+struct SavedNorm {
+    groups: Option<usize>,
     x: FlexTensor,
     gamma: FlexTensor,
     beta: FlexTensor,
@@ -124,27 +198,28 @@ struct SavedBatchNorm {
     activation: Activation,
 }
 
-/// Backward step of the fused batch norm: input, `γ` and `β` gradients for the parents that
-/// need them.
+/// Backward step of the fused norms: input, `γ` and `β` gradients for the parents that need
+/// them.
 #[derive(Debug)]
-struct FusedBatchNormStep;
+struct FusedNormStep;
 
-impl Backward<Flex, 3> for FusedBatchNormStep {
-    type State = SavedBatchNorm;
+impl Backward<Flex, 3> for FusedNormStep {
+    type State = SavedNorm;
 
-    fn backward(self, ops: Ops<SavedBatchNorm, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+    fn backward(self, ops: Ops<SavedNorm, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x, node_gamma, node_beta] = ops.parents;
         let grad_out = grads.consume::<Flex>(&ops.node);
         let saved = ops.state;
         let (shape, dims) = norm_shape(&saved.x);
-        let (grad_x, grad_gamma, grad_beta) = batch_norm_train_backward(
-            shape,
-            &f32_values(&saved.x),
-            (&f32_values(&saved.gamma), &f32_values(&saved.beta)),
-            &saved.stats,
-            (saved.epsilon, saved.activation),
-            &f32_values(&grad_out),
-        );
+        let (x, grad_out) = (f32_values(&saved.x), f32_values(&grad_out));
+        let affine = (&*f32_values(&saved.gamma), &*f32_values(&saved.beta));
+        let settings = (saved.epsilon, saved.activation);
+        let (grad_x, grad_gamma, grad_beta) = match saved.groups {
+            None => batch_norm_train_backward(shape, &x, affine, &saved.stats, settings, &grad_out),
+            Some(groups) => {
+                group_norm_backward(shape, groups, &x, affine, &saved.stats, settings, &grad_out)
+            }
+        };
         let channels = [shape.channels];
         if let Some(node) = node_x {
             grads.register::<Flex>(node.id, from_values(grad_x, dims));

@@ -261,3 +261,124 @@ simd_kernel! {
         }
     }
 }
+
+/// Group normalisation (Wu & He 2018) with a per-channel affine, optionally followed by a
+/// ReLU: per image and group of `C/G` consecutive channels, the statistics of its
+/// `(C/G)·H·W` values; the same formulas as the batch norm above with the group in place of
+/// the batch. Returns the output and `(μ, σ²)` per image and group (`[B·G]`), which the
+/// backward needs.
+pub fn group_norm_forward(
+    shape: NormShape,
+    groups: usize,
+    x: &[f32],
+    (gamma, beta): (&[f32], &[f32]),
+    epsilon: f64,
+    activation: Activation,
+) -> (Vec<f32>, BatchStatistics) {
+    let block = shape.channels / groups * shape.plane; // one image's group, contiguous
+    let count = block.max(1) as f64;
+    let (mean, variance): (Vec<f32>, Vec<f32>) = x
+        .par_chunks(block.max(1))
+        .map(|values| {
+            let mean = sum_shifted(values, 0.0, 1) / count;
+            let squares = sum_shifted(values, mean as f32, 2);
+            (mean as f32, (squares / count) as f32)
+        })
+        .unzip();
+    let stats = BatchStatistics { mean, variance };
+    let relu = activation == Activation::Relu;
+    let mut out = vec![0.0f32; x.len()];
+    out.par_chunks_mut(shape.plane.max(1))
+        .zip(x.par_chunks(shape.plane.max(1)))
+        .enumerate()
+        .for_each(|(p, (out, x))| {
+            let (scale, shift) = group_affine(shape, groups, &stats, (gamma, beta), epsilon, p);
+            normalize_plane(x, scale, shift, relu, out);
+        });
+    (out, stats)
+}
+
+/// `(γ_c/σ, β_c − μ·γ_c/σ)` for plane `p` (image `p / C`, channel `p % C`) of a group norm.
+fn group_affine(
+    shape: NormShape,
+    groups: usize,
+    stats: &BatchStatistics,
+    (gamma, beta): (&[f32], &[f32]),
+    epsilon: f64,
+    p: usize,
+) -> (f32, f32) {
+    let c = p % shape.channels;
+    let group = (p / shape.channels) * groups + c / (shape.channels / groups);
+    let inv_std = 1.0 / (f64::from(stats.variance[group]) + epsilon).sqrt();
+    let scale = f64::from(gamma[c]) * inv_std;
+    (
+        scale as f32,
+        (f64::from(beta[c]) - f64::from(stats.mean[group]) * scale) as f32,
+    )
+}
+
+/// Gradients `(∂x, ∂γ, ∂β)` of [`group_norm_forward`] from the output gradient.
+pub fn group_norm_backward(
+    shape: NormShape,
+    groups: usize,
+    x: &[f32],
+    (gamma, beta): (&[f32], &[f32]),
+    stats: &BatchStatistics,
+    (epsilon, activation): (f64, Activation),
+    grad_out: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let relu = activation == Activation::Relu;
+    let planes = shape.batch * shape.channels;
+    let affine: Vec<(f32, f32)> = (0..planes)
+        .map(|p| group_affine(shape, groups, stats, (gamma, beta), epsilon, p))
+        .collect();
+    let group_of =
+        |p: usize| (p / shape.channels) * groups + (p % shape.channels) / (shape.channels / groups);
+    // Per plane: Σg and Σg·(x − μ), g through the ReLU mask.
+    let plane = shape.plane.max(1);
+    let sums: Vec<(f64, f64)> = x
+        .par_chunks(plane)
+        .zip(grad_out.par_chunks(plane))
+        .enumerate()
+        .map(|(p, (x, g))| {
+            let (scale, shift) = affine[p];
+            gradient_sums(x, g, stats.mean[group_of(p)], scale, shift, relu)
+        })
+        .collect();
+    let inv_std: Vec<f64> = stats
+        .variance
+        .iter()
+        .map(|v| 1.0 / (f64::from(*v) + epsilon).sqrt())
+        .collect();
+    let (mut grad_gamma, mut grad_beta) =
+        (vec![0.0f64; shape.channels], vec![0.0f64; shape.channels]);
+    // Per group: Σ∂x̂ = Σ γ_c·Σg and Σ∂x̂·x̂ = inv_std·Σ γ_c·Σg(x − μ).
+    let mut group_sums = vec![(0.0f64, 0.0f64); shape.batch * groups];
+    for (p, &(sum_g, sum_gx)) in sums.iter().enumerate() {
+        let (c, group) = (p % shape.channels, group_of(p));
+        grad_beta[c] += sum_g;
+        grad_gamma[c] += sum_gx * inv_std[group];
+        let gamma_c = f64::from(gamma[c]);
+        group_sums[group].0 += gamma_c * sum_g;
+        group_sums[group].1 += gamma_c * sum_gx * inv_std[group];
+    }
+    let count = (shape.channels / groups * shape.plane).max(1) as f64;
+    let mut grad_x = vec![0.0f32; x.len()];
+    grad_x
+        .par_chunks_mut(plane)
+        .zip(x.par_chunks(plane))
+        .zip(grad_out.par_chunks(plane))
+        .enumerate()
+        .for_each(|(p, ((dx, x), g))| {
+            let group = group_of(p);
+            let inv = inv_std[group];
+            let (scale, shift) = affine[p];
+            // ∂x = γ_c·inv·g − inv·Σ∂x̂/n − (x − μ)·inv²·Σ∂x̂·x̂/n.
+            let slope = -inv * inv * group_sums[group].1 / count;
+            let offset = -inv * group_sums[group].0 / count - slope * f64::from(stats.mean[group]);
+            let coefficients = (scale, slope as f32, offset as f32);
+            input_gradient_plane(x, g, (scale, shift, relu), coefficients, dx);
+        });
+    let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
+    (grad_x, to_f32(grad_gamma), to_f32(grad_beta))
+}

@@ -1,23 +1,24 @@
-//! Batch normalisation for the ResNet encoder while training: on the Flex CPU backend (with
-//! or without autodiff) a fused kernel that normalises with the batch's statistics, applies
-//! the following ReLU in the same pass and has its own two-pass backward ([`kernels`]);
-//! everywhere else, and at inference (where `nets::resnet` folds the running statistics into
-//! the convolution), burn's `BatchNorm`. The running statistics are updated as burn updates
-//! them.
+//! Normalisation layers of the nets with the following ReLU fused: the ResNet encoder's batch
+//! norm while training (batch statistics; at inference `nets::resnet` folds the running
+//! statistics into the convolution) and the egomotion net's group norm. On the Flex CPU
+//! backend (with or without autodiff) fused kernels with their own two-pass backward
+//! ([`kernels`]); everywhere else burn's `BatchNorm` / `GroupNorm` and the activation. The
+//! batch norm's running statistics are updated as burn updates them.
 //!
 //! Why: burn-flex's training batch norm (forward + backward) took 46 ms for the stem's
 //! 64-channel 96x320 map at batch 3 and about 140 ms over the encoder, 8 % of a training
-//! step; README "Networks" has the measurements.
+//! step; its group norm + ReLU about 40 ms over the egomotion net's training step. README
+//! "Networks" has the measurements.
 
 mod flex;
 mod kernels;
 
 use burn::backend::{Dispatch, DispatchDevice};
-use burn::nn::BatchNorm;
+use burn::nn::{BatchNorm, GroupNorm};
 use burn::tensor::{DType, Tensor};
 
 use crate::conv::{self, Activation};
-use flex::FusedBatchNormBackend;
+use flex::FusedNormBackend;
 
 /// `activation(bn(x))` as burn's `BatchNorm::forward` followed by the activation computes it
 /// (batch statistics and a running-statistics update when training on an autodiff device,
@@ -30,7 +31,7 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tenso
     if !runs_fused(bn, &x, activation) {
         return conv::activate(bn.forward(x), activation);
     }
-    let (out, mean, variance) = <Dispatch as FusedBatchNormBackend>::fused_batch_norm_train(
+    let (out, mean, variance) = <Dispatch as FusedNormBackend>::fused_batch_norm_train(
         x.into_dispatch(),
         bn.gamma.val().into_dispatch(),
         bn.beta.val().into_dispatch(),
@@ -54,6 +55,34 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tenso
     Tensor::from_dispatch(out)
 }
 
+/// `activation(gn(x))` as burn's `GroupNorm::forward` followed by the activation computes it;
+/// the fused kernel on Flex with `f32` values, a learnable affine and an `Identity` or `Relu`
+/// activation.
+///
+/// # Shapes
+/// `x`: `[B, C, H, W]` with `C` the norm's channels; returns `x`'s shape.
+pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
+    let on_flex = matches!(x.device().inner().as_dispatch(), DispatchDevice::Flex(_));
+    let fits =
+        x.dims()[1] == gn.num_channels && gn.num_groups > 0 && gn.num_channels % gn.num_groups == 0;
+    let fusable = matches!(activation, Activation::Identity | Activation::Relu);
+    let (Some(gamma), Some(beta)) = (&gn.gamma, &gn.beta) else {
+        return conv::activate(gn.forward(x), activation);
+    };
+    if !(on_flex && fits && fusable && x.dtype() == DType::F32) {
+        return conv::activate(gn.forward(x), activation);
+    }
+    let out = <Dispatch as FusedNormBackend>::fused_group_norm(
+        x.into_dispatch(),
+        gamma.val().into_dispatch(),
+        beta.val().into_dispatch(),
+        gn.num_groups,
+        gn.epsilon,
+        activation,
+    );
+    Tensor::from_dispatch(out)
+}
+
 /// True for the training path (autodiff device, norm not frozen) on Flex with `f32` values,
 /// matching features and an activation the kernel fuses.
 fn runs_fused(bn: &BatchNorm, x: &Tensor<4>, activation: Activation) -> bool {
@@ -70,7 +99,7 @@ fn runs_fused(bn: &BatchNorm, x: &Tensor<4>, activation: Activation) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::nn::BatchNormConfig;
+    use burn::nn::{BatchNormConfig, GroupNormConfig};
     use burn::tensor::{Device, Distribution};
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -142,6 +171,69 @@ mod tests {
                     &format!("{name} for {shape:?} {activation:?}"),
                 );
             }
+        }
+    }
+
+    /// Output and the gradients of x, γ and β equal burn's `GroupNorm` (+ ReLU) on Flex
+    /// through autodiff, with and without the ReLU, for 1 and several channels per group;
+    /// and on plain Flex (inference) the output equals burn's too.
+    #[test]
+    fn fused_group_norm_equals_burns() {
+        let device = Device::flex().autodiff();
+        for (shape, groups, activation) in [
+            ([2, 8, 5, 7], 4, Activation::Relu),
+            ([2, 8, 5, 7], 4, Activation::Identity),
+            ([3, 6, 4, 3], 6, Activation::Relu),
+        ] {
+            let channels = shape[1];
+            let mut gn = GroupNormConfig::new(groups, channels).init(&device);
+            let random =
+                |lo, hi| Tensor::<1>::random([channels], Distribution::Uniform(lo, hi), &device);
+            gn.gamma = Some(burn::module::Param::from_tensor(random(0.5, 2.0)));
+            gn.beta = Some(burn::module::Param::from_tensor(random(-0.5, 0.5)));
+            let x = Tensor::<4>::random(shape, Distribution::Uniform(-2.0, 3.0), &device);
+            let weights = Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), &device);
+            let run = |fused: bool| {
+                let x = x.clone().detach().require_grad();
+                let y = if fused {
+                    group_norm(&gn, x.clone(), activation)
+                } else {
+                    conv::activate(gn.forward(x.clone()), activation)
+                };
+                let grads = (y.clone() * weights.clone()).sum().backward();
+                let grad = |p: &Option<burn::module::Param<Tensor<1>>>| {
+                    values(p.as_ref().unwrap().grad(&grads).unwrap())
+                };
+                [
+                    values(y),
+                    values(x.grad(&grads).unwrap()),
+                    grad(&gn.gamma),
+                    grad(&gn.beta),
+                ]
+            };
+            let (ours, reference) = (run(true), run(false));
+            for ((ours, reference), name) in
+                ours.iter()
+                    .zip(&reference)
+                    .zip(["output", "x grad", "gamma grad", "beta grad"])
+            {
+                assert_close(
+                    ours,
+                    reference,
+                    &format!("{name} for {shape:?} {groups} {activation:?}"),
+                );
+            }
+            let mut inference = GroupNormConfig::new(groups, channels).init(&Device::flex());
+            let plain = |p: &Option<burn::module::Param<Tensor<1>>>| {
+                Some(burn::module::Param::from_tensor(
+                    p.as_ref().unwrap().val().inner(),
+                ))
+            };
+            (inference.gamma, inference.beta) = (plain(&gn.gamma), plain(&gn.beta));
+            let x = x.inner();
+            let ours = values(group_norm(&inference, x.clone(), activation));
+            let reference = values(conv::activate(inference.forward(x), activation));
+            assert_close(&ours, &reference, "inference output");
         }
     }
 
