@@ -289,6 +289,9 @@ pub fn conv2d_forward(
     if winograd::applies(geo) {
         return winograd::forward(geo, x, weight, bias, activation);
     }
+    if splits_channels(geo) {
+        return forward_by_channels(geo, x, weight, bias, activation);
+    }
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
     let mut out = vec![0.0f32; geo.batch * geo.output_len()];
@@ -332,6 +335,74 @@ pub fn conv2d_forward(
             }
         }
     });
+    out
+}
+
+/// Largest whole-image im2col matrix (`f32`s, 4 MiB) for which [`forward_by_channels`] runs.
+const WHOLE_IMAGE_BUDGET: usize = 1024 * 1024;
+
+/// Output columns of a band's product below which bands stop paying: each band's product
+/// re-packs the whole weight for a sliver of output.
+const MIN_BAND_COLUMNS: usize = 32;
+
+/// True when the forward splits output channels over the threads instead of output rows:
+/// the deep layers at the lowest resolutions (the 256/512-channel layers at 6x20 for a
+/// 192x640 input), whose bands (by [`BAND_BUDGET`]) would multiply the weight by fewer than
+/// [`MIN_BAND_COLUMNS`] columns, and whose whole im2col matrix is small. Measured one layer
+/// at a time (min of 40, three alternating runs, 2 cores): 1.3–1.6x faster at 6x20; 0.7–0.9x
+/// at 12x40 and 24x80 (40–80 columns per band), which stay banded.
+fn splits_channels(geo: &ConvGeometry) -> bool {
+    let [_, out_w] = geo.output().unwrap_or([0, 0]);
+    let whole = geo.col_rows() * geo.output_len() / geo.c_out.max(1);
+    !geo.streams() && geo.band_rows(1) * out_w < MIN_BAND_COLUMNS && whole <= WHOLE_IMAGE_BUDGET
+}
+
+/// [`conv2d_forward`] for [`splits_channels`] layers: per image, the whole im2col matrix
+/// once, then one product per block of output channels on each thread (the weight split
+/// between the threads instead of re-read by every band), with the epilogue.
+fn forward_by_channels(
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    activation: Activation,
+) -> Vec<f32> {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let (plane, k) = (out_h * out_w, geo.col_rows());
+    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
+    let mut col = vec![0.0f32; k * plane];
+    // Blocks of output channels, a multiple of gemm's 16-row kernel, one or two per thread.
+    let threads = rayon::current_num_threads().max(1);
+    let block = geo
+        .c_out
+        .div_ceil(threads)
+        .next_multiple_of(16)
+        .min(geo.c_out)
+        .max(1);
+    for (image, out) in out.chunks_exact_mut(geo.output_len()).enumerate() {
+        let image = &x[image * geo.input_len()..][..geo.input_len()];
+        im2col(geo, image, 0..out_h, &mut col);
+        out.par_chunks_mut(block * plane)
+            .enumerate()
+            .for_each(|(index, out)| {
+                let (first, channels) = (index * block, out.len() / plane);
+                // SAFETY: `out` holds `channels × plane` values, the weight rows
+                // `first .. first + channels` hold `channels × k`, `col` holds `k × plane`;
+                // `out` is this task's own.
+                unsafe {
+                    matmul(
+                        Mat::new(out.as_mut_ptr(), plane, 1),
+                        false,
+                        [channels, plane, k],
+                        Mat::new(weight[first * k..].as_ptr().cast_mut(), k, 1),
+                        Mat::new(col.as_ptr().cast_mut(), plane, 1),
+                    );
+                }
+                for (channel, values) in out.chunks_exact_mut(plane).enumerate() {
+                    activation.apply(values, bias.map_or(0.0, |bias| bias[first + channel]));
+                }
+            });
+    }
     out
 }
 
@@ -1192,6 +1263,49 @@ mod tests {
     /// The gradients are checked through the adjoint identity: for the linear map
     /// `x ↦ conv(x, w)`, `⟨g, conv(x, w)⟩ = ⟨input_grad(w, g), x⟩ = ⟨weight_grad(x, g), w⟩`,
     /// and element-wise through unit probes of the direct convolution.
+    #[test]
+    fn channel_split_forward_matches_the_direct_convolution() {
+        // Deep layers at a tiny resolution split output channels over the threads
+        // (`splits_channels`): stride 1 and 2, zero and reflected borders, a batch of 2, and 40
+        // outputs (not a multiple of the 16-channel blocks), with bias and ReLU.
+        let base = ConvGeometry {
+            batch: 2,
+            c_in: 256,
+            c_out: 40,
+            input: [4, 5],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1, 1],
+            border: Border::Zeros,
+        };
+        let cases = [
+            base,
+            ConvGeometry {
+                border: Border::Reflect,
+                ..base
+            },
+            ConvGeometry {
+                input: [6, 9],
+                stride: [2, 2],
+                ..base
+            },
+        ];
+        let mut rng = StdRng::seed_from_u64(9);
+        for geo in cases {
+            assert!(splits_channels(&geo) && !winograd::applies(&geo), "{geo:?}");
+            let x = random(&mut rng, geo.batch * geo.input_len());
+            let w = random(&mut rng, geo.c_out * geo.col_rows());
+            let b = random(&mut rng, geo.c_out);
+            let relu = |v: f64| if v < 0.0 { 0.0 } else { v };
+            let reference: Vec<f64> = naive_forward(&geo, &x, &w, Some(&b))
+                .into_iter()
+                .map(relu)
+                .collect();
+            let ours = conv2d_forward(&geo, &x, &w, Some(&b), Activation::Relu);
+            assert_close(&ours, &reference, "forward", &geo);
+        }
+    }
+
     #[test]
     fn winograd_stays_within_the_error_bound_of_a_direct_f32_sum() {
         // F(4x4, 3x3)'s transforms amplify rounding (terms scaled by up to 8), so on a long
