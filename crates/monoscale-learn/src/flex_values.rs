@@ -22,3 +22,14 @@ pub(crate) fn f32_values(tensor: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
 pub(crate) fn from_values<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape))
 }
+
+/// `tensor` with its values contiguous from the start of its storage (itself when they
+/// already are), for kernels that write into its storage.
+pub(crate) fn contiguous(tensor: FlexTensor) -> FlexTensor {
+    let layout = tensor.layout();
+    if layout.is_contiguous() && layout.start_offset() == 0 {
+        tensor
+    } else {
+        tensor.to_contiguous()
+    }
+}

@@ -12,7 +12,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Flex, backend_extension};
 use burn_flex::FlexTensor;
 
-use crate::flex_values::{f32_values, from_values};
+use crate::flex_values::{contiguous, f32_values, from_values};
 
 use super::ConvSpec;
 use super::kernels::{
@@ -114,8 +114,7 @@ impl Backward<Flex, 3> for BandedConvStep {
 
     fn backward(self, ops: Ops<SavedInputs, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x, node_weight, node_bias] = ops.parents;
-        let grad_tensor = grads.consume::<Flex>(&ops.node);
-        let mut grad_out = f32_values(&grad_tensor);
+        let mut grad_tensor = grads.consume::<Flex>(&ops.node);
         let SavedInputs {
             x,
             weight,
@@ -124,8 +123,14 @@ impl Backward<Flex, 3> for BandedConvStep {
             geo,
         } = ops.state;
         if let Some(activated) = &activated {
-            activation.backward_in_place(&f32_values(activated), grad_out.to_mut());
+            // In place: the consumed gradient is normally this step's only handle (a shared
+            // one is copied first by `storage_mut`).
+            grad_tensor = contiguous(grad_tensor);
+            let n = grad_tensor.shape().num_elements();
+            let grad = &mut grad_tensor.storage_mut::<f32>()[..n];
+            activation.backward_in_place(&f32_values(activated), grad);
         }
+        let grad_out = f32_values(&grad_tensor);
         if let Some(node) = node_x {
             let grad = conv2d_input_grad(&geo, &f32_values(&weight), &grad_out);
             let [h, w] = geo.input;

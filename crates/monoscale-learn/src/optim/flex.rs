@@ -6,7 +6,7 @@ use burn::backend::{Backend, Flex, backend_extension};
 use burn_flex::FlexTensor;
 
 use super::kernels::{AdamStep, adam_step};
-use crate::flex_values::f32_values;
+use crate::flex_values::{contiguous, f32_values};
 
 /// Backends that run [`super::FusedAdam`]'s step in one pass.
 #[backend_extension(Flex)]
@@ -42,15 +42,5 @@ impl FusedAdamBackend for Flex {
             &mut moment_2.storage_mut::<f32>()[..n],
         );
         (param, moment_1, moment_2)
-    }
-}
-
-/// `tensor` with its values contiguous from the start of its storage.
-fn contiguous(tensor: FlexTensor) -> FlexTensor {
-    let layout = tensor.layout();
-    if layout.is_contiguous() && layout.start_offset() == 0 {
-        tensor
-    } else {
-        tensor.to_contiguous()
     }
 }
