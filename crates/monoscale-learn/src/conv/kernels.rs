@@ -1260,9 +1260,6 @@ mod tests {
         }
     }
 
-    /// The gradients are checked through the adjoint identity: for the linear map
-    /// `x ↦ conv(x, w)`, `⟨g, conv(x, w)⟩ = ⟨input_grad(w, g), x⟩ = ⟨weight_grad(x, g), w⟩`,
-    /// and element-wise through unit probes of the direct convolution.
     #[test]
     fn channel_split_forward_matches_the_direct_convolution() {
         // Deep layers at a tiny resolution split output channels over the threads
@@ -1310,8 +1307,9 @@ mod tests {
     fn winograd_stays_within_the_error_bound_of_a_direct_f32_sum() {
         // F(4x4, 3x3)'s transforms amplify rounding (terms scaled by up to 8), so on a long
         // channel sum (576 terms: 64 inputs, like the nets' 64-channel layers) an output that
-        // cancels to near zero can miss `assert_close`'s 1e-4. What it must meet is the
-        // worst-case error of a direct f32 sum of the same terms, γ_K·Σ|w·x| with
+        // cancels to near zero can miss `assert_close`'s 1e-4. The criterion held here is the
+        // worst-case error of a direct f32 sum of the same terms (not a proven bound for
+        // F(4x4), whose transforms add their own rounding), γ_K·Σ|w·x| with
         // γ_K = K·u / (1 − K·u) (Higham, Accuracy and Stability of Numerical Algorithms,
         // §3.1); Σ|w·x| is the direct convolution of |x| by |w|.
         let geo = ConvGeometry {
@@ -1341,6 +1339,9 @@ mod tests {
         }
     }
 
+    /// The gradients are checked through the adjoint identity: for the linear map
+    /// `x ↦ conv(x, w)`, `⟨g, conv(x, w)⟩ = ⟨input_grad(w, g), x⟩ = ⟨weight_grad(x, g), w⟩`,
+    /// and element-wise through unit probes of the direct convolution.
     #[test]
     fn gradients_are_the_adjoints_of_the_direct_convolution() {
         let mut rng = StdRng::seed_from_u64(11);

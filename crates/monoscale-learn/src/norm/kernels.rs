@@ -1,5 +1,5 @@
-//! Batch normalisation with the batch's own statistics (training), optionally followed by a
-//! ReLU, on contiguous NCHW `f32` slices: the forward pass and its gradients. Per channel `c`
+//! Batch normalisation with the batch's own statistics (training) and group normalisation,
+//! optionally followed by a ReLU, on contiguous NCHW `f32` slices: the forward pass and its gradients. Per channel `c`
 //! over its `N = B·H·W` values: `μ`, the biased variance `σ²`, `x̂ = (x − μ)/√(σ² + ε)`,
 //! `y = act(γ·x̂ + β)`; backward, with `g` the output gradient through the activation,
 //! `∂β = Σg`, `∂γ = Σg·x̂`, `∂x = γ/√(σ² + ε) · (g − Σg/N − x̂·Σg·x̂/N)` (Ioffe & Szegedy
@@ -45,14 +45,44 @@ pub struct BatchStatistics {
     pub variance: Vec<f32>,
 }
 
-/// Per channel `γ/√(σ² + ε)` and `β − μ·γ/√(σ² + ε)`: `γ·x̂ + β = x·scale + shift`.
-fn affine(stats: &BatchStatistics, gamma: &[f32], beta: &[f32], epsilon: f64) -> Vec<(f32, f32)> {
+/// How one plane is normalised: `y = act((x − mean)·scale + beta)` with `scale = γ/√(σ² + ε)`
+/// (written around the mean, so a large mean does not cancel digits away).
+#[derive(Debug, Clone, Copy)]
+struct PlaneAffine {
+    mean: f32,
+    scale: f32,
+    beta: f32,
+    relu: bool,
+}
+
+impl PlaneAffine {
+    fn new(mean: f32, variance: f32, (gamma, beta): (f32, f32), epsilon: f64, relu: bool) -> Self {
+        let inv_std = 1.0 / (f64::from(variance) + epsilon).sqrt();
+        Self {
+            mean,
+            scale: (f64::from(gamma) * inv_std) as f32,
+            beta,
+            relu,
+        }
+    }
+}
+
+/// The batch norm's [`PlaneAffine`] of every channel.
+fn channel_affines(
+    stats: &BatchStatistics,
+    (gamma, beta): (&[f32], &[f32]),
+    epsilon: f64,
+    relu: bool,
+) -> Vec<PlaneAffine> {
     (0..gamma.len())
         .map(|c| {
-            let inv_std = 1.0 / (f64::from(stats.variance[c]) + epsilon).sqrt();
-            let scale = f64::from(gamma[c]) * inv_std;
-            let shift = f64::from(beta[c]) - f64::from(stats.mean[c]) * scale;
-            (scale as f32, shift as f32)
+            PlaneAffine::new(
+                stats.mean[c],
+                stats.variance[c],
+                (gamma[c], beta[c]),
+                epsilon,
+                relu,
+            )
         })
         .collect()
 }
@@ -84,15 +114,17 @@ pub fn batch_norm_train_forward(
         })
         .unzip();
     let stats = BatchStatistics { mean, variance };
-    let affine = affine(&stats, gamma, beta, epsilon);
+    let affine = channel_affines(
+        &stats,
+        (gamma, beta),
+        epsilon,
+        activation == Activation::Relu,
+    );
     let mut out = vec![0.0f32; x.len()];
     out.par_chunks_mut(shape.plane.max(1))
         .zip(x.par_chunks(shape.plane.max(1)))
         .enumerate()
-        .for_each(|(p, (out, x))| {
-            let (scale, shift) = affine[p % shape.channels];
-            normalize_plane(x, scale, shift, activation == Activation::Relu, out);
-        });
+        .for_each(|(p, (out, x))| normalize_plane(x, affine[p % shape.channels], out));
     (out, stats)
 }
 
@@ -107,17 +139,20 @@ pub fn batch_norm_train_backward(
     (epsilon, activation): (f64, Activation),
     grad_out: &[f32],
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let affine = affine(stats, gamma, beta, epsilon);
-    let relu = activation == Activation::Relu;
+    let affine = channel_affines(
+        stats,
+        (gamma, beta),
+        epsilon,
+        activation == Activation::Relu,
+    );
     // Σg and Σg·(x − μ) per channel; Σg·x̂ = Σg·(x − μ)·inv_std.
     let sums: Vec<(f64, f64)> = (0..shape.channels)
         .into_par_iter()
         .map(|c| {
-            let (scale, shift) = affine[c];
             shape
                 .channel_planes(x, c)
                 .zip(shape.channel_planes(grad_out, c))
-                .map(|(x, g)| gradient_sums(x, g, stats.mean[c], scale, shift, relu))
+                .map(|(x, g)| gradient_sums(x, g, affine[c]))
                 .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))
         })
         .collect();
@@ -133,14 +168,13 @@ pub fn batch_norm_train_backward(
         .zip(&inv_std)
         .map(|(s, i)| (s.1 * i) as f32)
         .collect();
-    // ∂x = scale·g − scale·Σg/N − (x − μ)·scale·inv_std·Σg·(x − μ)·inv_std/N, per channel as
-    // `scale·g + a·x + b`.
-    let coefficients: Vec<(f32, f32, f32)> = (0..shape.channels)
+    // ∂x = scale·g − scale·Σg/N − (x − μ)·scale·inv_std²·Σg·(x − μ)/N, per channel as
+    // `scale·g + slope·(x − μ) + offset`.
+    let coefficients: Vec<(f32, f32)> = (0..shape.channels)
         .map(|c| {
-            let scale = f64::from(affine[c].0);
+            let scale = f64::from(affine[c].scale);
             let slope = -scale * inv_std[c] * inv_std[c] * sums[c].1 / samples;
-            let offset = -scale * sums[c].0 / samples - slope * f64::from(stats.mean[c]);
-            (scale as f32, slope as f32, offset as f32)
+            ((slope) as f32, (-scale * sums[c].0 / samples) as f32)
         })
         .collect();
     let mut grad_x = vec![0.0f32; x.len()];
@@ -151,8 +185,7 @@ pub fn batch_norm_train_backward(
         .enumerate()
         .for_each(|(p, ((dx, x), g))| {
             let c = p % shape.channels;
-            let (scale, shift) = affine[c];
-            input_gradient_plane(x, g, (scale, shift, relu), coefficients[c], dx);
+            input_gradient_plane(x, g, affine[c], coefficients[c], dx);
         });
     (grad_x, grad_gamma, grad_beta)
 }
@@ -186,39 +219,33 @@ simd_kernel! {
 }
 
 simd_kernel! {
-    /// `out = act(x·scale + shift)` for one plane (ReLU written so that a NaN passes).
-    fn normalize_plane(x: &[f32], scale: f32, shift: f32, relu: bool, out: &mut [f32]) {
+    /// `out = act((x − mean)·scale + beta)` for one plane (ReLU written so that a NaN passes).
+    fn normalize_plane(x: &[f32], affine: PlaneAffine, out: &mut [f32]) {
+        let PlaneAffine { mean, scale, beta, relu } = affine;
         for (o, v) in out.iter_mut().zip(x) {
-            let y = v * scale + shift;
+            let y = (v - mean) * scale + beta;
             *o = if relu && y < 0.0 { 0.0 } else { y };
         }
     }
 }
 
-/// `(Σg, Σg·(x − μ))` over one plane, `g` the output gradient through the ReLU mask when
-/// `relu` (zero where the forward's output was ≤ 0).
-fn gradient_sums(
-    x: &[f32],
-    g: &[f32],
-    mean: f32,
-    scale: f32,
-    shift: f32,
-    relu: bool,
-) -> (f64, f64) {
+/// `(Σg, Σg·(x − mean))` over one plane, `g` the output gradient through the ReLU mask when
+/// there is one (zero where the forward's output was ≤ 0).
+fn gradient_sums(x: &[f32], g: &[f32], affine: PlaneAffine) -> (f64, f64) {
     x.chunks(4096)
         .zip(g.chunks(4096))
         .map(|(x, g)| {
-            let (a, b) = block_gradient_sums(x, g, mean, (scale, shift, relu));
+            let (a, b) = block_gradient_sums(x, g, affine);
             (f64::from(a), f64::from(b))
         })
         .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))
 }
 
-/// The gradient through the activation at one value: `g`, or 0 where the ReLU's output
-/// `x·scale + shift` was ≤ 0 (the forward's arithmetic, so the mask is the forward's).
+/// The gradient through the activation at one value: `g`, or 0 where the ReLU's output was
+/// ≤ 0 (recomputed with the forward's arithmetic, so the mask is the forward's).
 #[inline(always)]
-fn masked(x: f32, g: f32, (scale, shift, relu): (f32, f32, bool)) -> f32 {
-    if relu && x * scale + shift <= 0.0 {
+fn masked(x: f32, g: f32, affine: PlaneAffine) -> f32 {
+    if affine.relu && (x - affine.mean) * affine.scale + affine.beta <= 0.0 {
         0.0
     } else {
         g
@@ -227,18 +254,19 @@ fn masked(x: f32, g: f32, (scale, shift, relu): (f32, f32, bool)) -> f32 {
 
 simd_kernel! {
     /// [`gradient_sums`] of one block in 16 `f32` lanes.
-    fn block_gradient_sums(x: &[f32], g: &[f32], mean: f32, act: (f32, f32, bool)) -> (f32, f32) {
+    fn block_gradient_sums(x: &[f32], g: &[f32], affine: PlaneAffine) -> (f32, f32) {
         const LANES: usize = 16;
+        let mean = affine.mean;
         let (mut sum_g, mut sum_gx) = ([0.0f32; LANES], [0.0f32; LANES]);
         let (xs, gs) = (x.chunks_exact(LANES), g.chunks_exact(LANES));
         let mut tail = (0.0f32, 0.0f32);
         for (x, g) in xs.remainder().iter().zip(gs.remainder()) {
-            let g = masked(*x, *g, act);
+            let g = masked(*x, *g, affine);
             tail = (tail.0 + g, tail.1 + g * (x - mean));
         }
         for (x, g) in xs.zip(gs) {
             for lane in 0..LANES {
-                let gm = masked(x[lane], g[lane], act);
+                let gm = masked(x[lane], g[lane], affine);
                 sum_g[lane] += gm;
                 sum_gx[lane] += gm * (x[lane] - mean);
             }
@@ -248,16 +276,16 @@ simd_kernel! {
 }
 
 simd_kernel! {
-    /// `∂x = scale·g + slope·x + offset` for one plane, `g` through the ReLU mask.
+    /// `∂x = scale·g + slope·(x − mean) + offset` for one plane, `g` through the ReLU mask.
     fn input_gradient_plane(
         x: &[f32],
         g: &[f32],
-        act: (f32, f32, bool),
-        (scale, slope, offset): (f32, f32, f32),
+        affine: PlaneAffine,
+        (slope, offset): (f32, f32),
         dx: &mut [f32],
     ) {
         for ((d, x), g) in dx.iter_mut().zip(x).zip(g) {
-            *d = scale * masked(*x, *g, act) + slope * x + offset;
+            *d = affine.scale * masked(*x, *g, affine) + slope * (x - affine.mean) + offset;
         }
     }
 }
@@ -292,29 +320,35 @@ pub fn group_norm_forward(
         .zip(x.par_chunks(shape.plane.max(1)))
         .enumerate()
         .for_each(|(p, (out, x))| {
-            let (scale, shift) = group_affine(shape, groups, &stats, (gamma, beta), epsilon, p);
-            normalize_plane(x, scale, shift, relu, out);
+            let affine = group_affine(shape, groups, &stats, (gamma, beta), (epsilon, relu), p);
+            normalize_plane(x, affine, out);
         });
     (out, stats)
 }
 
-/// `(γ_c/σ, β_c − μ·γ_c/σ)` for plane `p` (image `p / C`, channel `p % C`) of a group norm.
+/// The [`PlaneAffine`] of plane `p` (image `p / C`, channel `p % C`) of a group norm.
 fn group_affine(
     shape: NormShape,
     groups: usize,
     stats: &BatchStatistics,
     (gamma, beta): (&[f32], &[f32]),
-    epsilon: f64,
+    (epsilon, relu): (f64, bool),
     p: usize,
-) -> (f32, f32) {
+) -> PlaneAffine {
     let c = p % shape.channels;
-    let group = (p / shape.channels) * groups + c / (shape.channels / groups);
-    let inv_std = 1.0 / (f64::from(stats.variance[group]) + epsilon).sqrt();
-    let scale = f64::from(gamma[c]) * inv_std;
-    (
-        scale as f32,
-        (f64::from(beta[c]) - f64::from(stats.mean[group]) * scale) as f32,
+    let group = group_of(shape, groups, p);
+    PlaneAffine::new(
+        stats.mean[group],
+        stats.variance[group],
+        (gamma[c], beta[c]),
+        epsilon,
+        relu,
     )
+}
+
+/// The statistics index (image × groups + group) of plane `p` of a group norm.
+fn group_of(shape: NormShape, groups: usize, p: usize) -> usize {
+    (p / shape.channels) * groups + (p % shape.channels) / (shape.channels / groups)
 }
 
 /// Gradients `(∂x, ∂γ, ∂β)` of [`group_norm_forward`] from the output gradient.
@@ -329,21 +363,16 @@ pub fn group_norm_backward(
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let relu = activation == Activation::Relu;
     let planes = shape.batch * shape.channels;
-    let affine: Vec<(f32, f32)> = (0..planes)
-        .map(|p| group_affine(shape, groups, stats, (gamma, beta), epsilon, p))
+    let affine: Vec<PlaneAffine> = (0..planes)
+        .map(|p| group_affine(shape, groups, stats, (gamma, beta), (epsilon, relu), p))
         .collect();
-    let group_of =
-        |p: usize| (p / shape.channels) * groups + (p % shape.channels) / (shape.channels / groups);
     // Per plane: Σg and Σg·(x − μ), g through the ReLU mask.
     let plane = shape.plane.max(1);
     let sums: Vec<(f64, f64)> = x
         .par_chunks(plane)
         .zip(grad_out.par_chunks(plane))
         .enumerate()
-        .map(|(p, (x, g))| {
-            let (scale, shift) = affine[p];
-            gradient_sums(x, g, stats.mean[group_of(p)], scale, shift, relu)
-        })
+        .map(|(p, (x, g))| gradient_sums(x, g, affine[p]))
         .collect();
     let inv_std: Vec<f64> = stats
         .variance
@@ -355,7 +384,7 @@ pub fn group_norm_backward(
     // Per group: Σ∂x̂ = Σ γ_c·Σg and Σ∂x̂·x̂ = inv_std·Σ γ_c·Σg(x − μ).
     let mut group_sums = vec![(0.0f64, 0.0f64); shape.batch * groups];
     for (p, &(sum_g, sum_gx)) in sums.iter().enumerate() {
-        let (c, group) = (p % shape.channels, group_of(p));
+        let (c, group) = (p % shape.channels, group_of(shape, groups, p));
         grad_beta[c] += sum_g;
         grad_gamma[c] += sum_gx * inv_std[group];
         let gamma_c = f64::from(gamma[c]);
@@ -370,14 +399,12 @@ pub fn group_norm_backward(
         .zip(grad_out.par_chunks(plane))
         .enumerate()
         .for_each(|(p, ((dx, x), g))| {
-            let group = group_of(p);
+            let group = group_of(shape, groups, p);
             let inv = inv_std[group];
-            let (scale, shift) = affine[p];
             // ∂x = γ_c·inv·g − inv·Σ∂x̂/n − (x − μ)·inv²·Σ∂x̂·x̂/n.
             let slope = -inv * inv * group_sums[group].1 / count;
-            let offset = -inv * group_sums[group].0 / count - slope * f64::from(stats.mean[group]);
-            let coefficients = (scale, slope as f32, offset as f32);
-            input_gradient_plane(x, g, (scale, shift, relu), coefficients, dx);
+            let offset = -inv * group_sums[group].0 / count;
+            input_gradient_plane(x, g, affine[p], (slope as f32, offset as f32), dx);
         });
     let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
     (grad_x, to_f32(grad_gamma), to_f32(grad_beta))

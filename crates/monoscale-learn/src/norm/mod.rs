@@ -56,8 +56,8 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tenso
 }
 
 /// `activation(gn(x))` as burn's `GroupNorm::forward` followed by the activation computes it;
-/// the fused kernel on Flex with `f32` values, a learnable affine and an `Identity` or `Relu`
-/// activation.
+/// the fused kernel on Flex with non-empty `f32` values, a learnable affine and an `Identity`
+/// or `Relu` activation.
 ///
 /// # Shapes
 /// `x`: `[B, C, H, W]` with `C` the norm's channels; returns `x`'s shape.
@@ -69,7 +69,8 @@ pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tenso
     let (Some(gamma), Some(beta)) = (&gn.gamma, &gn.beta) else {
         return conv::activate(gn.forward(x), activation);
     };
-    if !(on_flex && fits && fusable && x.dtype() == DType::F32) {
+    let non_empty = x.dims().iter().all(|&d| d > 0);
+    if !(on_flex && fits && fusable && non_empty && x.dtype() == DType::F32) {
         return conv::activate(gn.forward(x), activation);
     }
     let out = <Dispatch as FusedNormBackend>::fused_group_norm(
@@ -83,14 +84,15 @@ pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tenso
     Tensor::from_dispatch(out)
 }
 
-/// True for the training path (autodiff device, norm not frozen) on Flex with `f32` values,
-/// matching features and an activation the kernel fuses.
+/// True for the training path (autodiff device, norm not frozen) on Flex with non-empty `f32`
+/// values, matching features and an activation the kernel fuses.
 fn runs_fused(bn: &BatchNorm, x: &Tensor<4>, activation: Activation) -> bool {
     let on_flex = matches!(x.device().inner().as_dispatch(), DispatchDevice::Flex(_));
     let training = x.device().is_autodiff() && bn.training.val().is_enabled();
     let [features] = bn.gamma.dims();
     on_flex
         && training
+        && x.dims().iter().all(|&d| d > 0)
         && x.dtype() == DType::F32
         && x.dims()[1] == features
         && matches!(activation, Activation::Identity | Activation::Relu)

@@ -3,8 +3,9 @@
 //! position its maximum came from.
 //!
 //! Conventions follow PyTorch and burn: padding positions never win (they act as −∞), the
-//! first maximum in window order (row-major) wins ties, and a NaN in a window is the result
-//! (and its position the one the gradient goes to).
+//! first maximum in window order (row-major) wins ties (a window of −∞ only: its first
+//! in-image position), and a NaN in a window is the result (the last NaN's position the one
+//! the gradient goes to).
 
 use rayon::prelude::*;
 
@@ -101,6 +102,19 @@ fn pool_plane(geo: &PoolGeometry, plane: &[f32], out: &mut [f32], mut indices: O
         let mut index_row = indices
             .as_deref_mut()
             .map(|i| &mut i[oy * out_w..][..out_w]);
+        if let Some(index_row) = index_row.as_deref_mut() {
+            // Each window's first in-image position, so that a window of −∞ only (which no
+            // tap replaces) routes its gradient inside the window.
+            let first_row = (oy * geo.stride[0])
+                .saturating_sub(geo.padding[0])
+                .min(h - 1);
+            for (ox, index) in index_row.iter_mut().enumerate() {
+                let first_column = (ox * geo.stride[1])
+                    .saturating_sub(geo.padding[1])
+                    .min(w - 1);
+                *index = (first_row * w + first_column) as u32;
+            }
+        }
         for ky in 0..geo.kernel[0] {
             let Some(iy) = (oy * geo.stride[0] + ky)
                 .checked_sub(geo.padding[0])

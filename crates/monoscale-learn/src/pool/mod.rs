@@ -147,6 +147,37 @@ mod tests {
         assert_eq!(grad, [0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 1.0, 0.0, 0.0]);
     }
 
+    /// A window holding −∞ only routes its gradient to its own first position (as PyTorch
+    /// does), not to the plane's first.
+    #[test]
+    fn a_window_of_minus_infinity_keeps_its_gradient_inside() {
+        let device = Device::flex().autodiff();
+        let spec = PoolSpec {
+            kernel: [2, 2],
+            stride: [2, 2],
+            padding: [0, 0],
+        };
+        let inf = f32::NEG_INFINITY;
+        let x = Tensor::<4>::from_floats(
+            [[[
+                [1.0, 2.0, 3.0, 4.0],
+                [5.0, 6.0, 7.0, 8.0],
+                [9.0, 1.0, inf, inf],
+                [2.0, 3.0, inf, inf],
+            ]]],
+            &device,
+        )
+        .require_grad();
+        let y = max_pool2d(x.clone(), spec);
+        assert_eq!(values(y.clone()), [6.0, 8.0, 9.0, inf]);
+        let grad = values(x.grad(&y.sum().backward()).unwrap());
+        let mut expected = [0.0f32; 16];
+        for i in [5, 7, 8, 10] {
+            expected[i] = 1.0;
+        }
+        assert_eq!(grad, expected);
+    }
+
     /// A window larger than the padded input is refused by the geometry (burn's path then
     /// reports it) instead of reaching the kernels.
     #[test]

@@ -7,8 +7,11 @@
 //! fewer) for the forward pass, and F(2x2, 3x3) (16 per 4, 2.25x fewer) for the weight
 //! gradient, whose transforms are only additions and halvings. The transforms are exact in
 //! real arithmetic; in f32 their cancellations make the result less accurate than the direct
-//! sum, F(4x4) more so (its points ±2 scale terms by up to 8): the tests hold both within
-//! 1e-4 relative of the f64 direct convolution, like the other kernels.
+//! sum, F(4x4) more so (its points ±2 scale terms by up to 8; an infinite input also turns
+//! whole tiles into NaN where the direct sum gives ±∞ near it only). The tests hold F(2x2) and
+//! the small F(4x4) cases within 1e-4 relative of the f64 direct convolution like the other
+//! kernels, and F(4x4) on a 576-term channel sum within the worst-case error bound of a
+//! direct f32 sum of the same terms.
 //!
 //! Work is split into bands of tile rows, like the im2col kernels, with the transformed band
 //! kept near the size of the L2 cache.
@@ -216,19 +219,22 @@ fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
 /// Bands of tile rows (`Band::rows` counts tile rows) whose transformed input (`points`
 /// values per tile and channel) stays within [`TILE_BUDGET`], cut so that the threads get
 /// equal numbers of tile rows: each image's rows are first shared out among
-/// `threads / batch` threads (at least one), then each share is cut into bands. Cutting by the
-/// budget alone can leave a thread idle for a third of the layer (6 tile rows in bands of 2
-/// on 2 threads: F(4x4) on 128 channels at 24x80).
+/// `⌈threads / batch⌉` threads (at most one share per row), then every share is cut into the
+/// same number of bands, so the thread pool's equal chunks of bands are equal shares. Cutting
+/// by the budget alone can leave a thread idle for a third of the layer (6 tile rows in bands
+/// of 2 on 2 threads: F(4x4) on 128 channels at 24x80).
 fn tile_bands(geo: &ConvGeometry, tiles: [usize; 2], points: usize) -> Vec<Band> {
     let rows = tiles[0];
     let budget_rows = (TILE_BUDGET / (points * geo.c_in * tiles[1]).max(1)).max(1);
     let shares = rayon::current_num_threads()
         .div_ceil(geo.batch.max(1))
         .clamp(1, rows.max(1));
+    let bands_per_share = rows.div_ceil(shares).div_ceil(budget_rows);
     let mut bands = Vec::new();
     for image in 0..geo.batch {
         let image_bands = even_split(0..rows, shares)
-            .flat_map(|share| even_split(share.clone(), share.len().div_ceil(budget_rows)));
+            .flat_map(|share| even_split(share, bands_per_share))
+            .filter(|rows| !rows.is_empty());
         for (index, rows) in image_bands.enumerate() {
             bands.push(Band { image, index, rows });
         }
