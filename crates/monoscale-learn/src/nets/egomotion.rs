@@ -139,16 +139,7 @@ impl WsConvBlock {
 /// # Shapes
 /// `weight`: `[O, I, kh, kw]`; returns the same shape.
 fn standardize_weight(weight: Tensor<4>) -> Tensor<4> {
-    let dims = weight.dims();
-    let flat = weight.reshape([dims[0], dims[1] * dims[2] * dims[3]]); // [O, I*kh*kw]
-    let centred = flat.clone() - flat.mean_dim(1); // [O, I*kh*kw]
-    let std = centred
-        .clone()
-        .square()
-        .mean_dim(1)
-        .add_scalar(WS_EPSILON)
-        .sqrt(); // [O, 1]
-    (centred / std).reshape(dims)
+    norm::standardize_filters(weight, WS_EPSILON)
 }
 
 /// The egomotion net: (target, source, flow) → pose 6-vector of `T_source_target`.

@@ -14,7 +14,7 @@ use burn_flex::FlexTensor;
 
 use super::kernels::{
     BatchStatistics, NormShape, batch_norm_train_backward, batch_norm_train_forward,
-    group_norm_backward, group_norm_forward,
+    group_norm_backward, group_norm_forward, standardize_rows,
 };
 use crate::conv::Activation;
 use crate::flex_values::{f32_values, from_values};
@@ -49,6 +49,25 @@ pub trait FusedNormBackend: Backend {
         epsilon: f64,
         activation: Activation,
     ) -> FloatTensor<Self>;
+}
+
+/// Backends that run [`super::standardize_filters`] in one kernel (inference: no backward).
+#[backend_extension(Flex)]
+pub trait StandardizeBackend: Backend {
+    /// Every filter (`[O, …]`: the values of each output channel) centred and scaled to unit
+    /// variance, `ε` added to the variance.
+    fn standardize_filters(weight: FloatTensor<Self>, epsilon: f64) -> FloatTensor<Self>;
+}
+
+impl StandardizeBackend for Flex {
+    fn standardize_filters(weight: FlexTensor, epsilon: f64) -> FlexTensor {
+        let dims: [usize; 4] = weight.shape().dims();
+        let row_len = dims[1] * dims[2] * dims[3];
+        from_values(
+            standardize_rows(row_len, &f32_values(&weight), epsilon),
+            dims,
+        )
+    }
 }
 
 impl FusedNormBackend for Flex {

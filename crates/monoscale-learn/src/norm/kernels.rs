@@ -409,3 +409,20 @@ pub fn group_norm_backward(
     let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
     (grad_x, to_f32(grad_gamma), to_f32(grad_beta))
 }
+
+/// Weight standardisation (Qiao et al. 2019) of `values` seen as rows of `row_len`: each row
+/// centred and divided by `√(σ² + ε)` (biased variance), rows spread over the thread pool.
+pub fn standardize_rows(row_len: usize, values: &[f32], epsilon: f64) -> Vec<f32> {
+    let row_len = row_len.max(1);
+    let count = row_len as f64;
+    let mut out = vec![0.0f32; values.len()];
+    out.par_chunks_mut(row_len)
+        .zip(values.par_chunks(row_len))
+        .for_each(|(out, row)| {
+            let mean = sum_shifted(row, 0.0, 1) / count;
+            let variance = sum_shifted(row, mean as f32, 2) / count;
+            let affine = PlaneAffine::new(mean as f32, variance as f32, (1.0, 0.0), epsilon, false);
+            normalize_plane(row, affine, out);
+        });
+    out
+}

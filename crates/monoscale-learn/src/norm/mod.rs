@@ -18,7 +18,7 @@ use burn::nn::{BatchNorm, GroupNorm};
 use burn::tensor::{DType, Tensor};
 
 use crate::conv::{self, Activation};
-use flex::FusedNormBackend;
+use flex::{FusedNormBackend, StandardizeBackend};
 
 /// `activation(bn(x))` as burn's `BatchNorm::forward` followed by the activation computes it
 /// (batch statistics and a running-statistics update when training on an autodiff device,
@@ -82,6 +82,35 @@ pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tenso
         activation,
     );
     Tensor::from_dispatch(out)
+}
+
+/// Weight standardisation (Qiao et al. 2019): every output filter of `weight` centred and
+/// divided by `√(σ² + ε)` of its values (biased variance). One kernel on plain Flex (no
+/// autodiff: the egomotion net's inference, where burn's five ops cost ~2 ms per call), burn's
+/// differentiable ops elsewhere.
+///
+/// # Shapes
+/// `weight`: `[O, I, kh, kw]`; returns the same shape.
+pub fn standardize_filters(weight: Tensor<4>, epsilon: f64) -> Tensor<4> {
+    let device = weight.device();
+    let on_plain_flex =
+        !device.is_autodiff() && matches!(device.inner().as_dispatch(), DispatchDevice::Flex(_));
+    let non_empty = weight.dims().iter().all(|&d| d > 0);
+    if on_plain_flex && non_empty && weight.dtype() == DType::F32 {
+        let out =
+            <Dispatch as StandardizeBackend>::standardize_filters(weight.into_dispatch(), epsilon);
+        return Tensor::from_dispatch(out);
+    }
+    let dims = weight.dims();
+    let flat = weight.reshape([dims[0], dims[1] * dims[2] * dims[3]]); // [O, I·kh·kw]
+    let centred = flat.clone() - flat.mean_dim(1); // [O, I·kh·kw]
+    let std = centred
+        .clone()
+        .square()
+        .mean_dim(1)
+        .add_scalar(epsilon)
+        .sqrt(); // [O, 1]
+    (centred / std).reshape(dims)
 }
 
 /// True for the training path (autodiff device, norm not frozen) on Flex with non-empty `f32`
@@ -237,6 +266,21 @@ mod tests {
             let reference = values(conv::activate(inference.forward(x), activation));
             assert_close(&ours, &reference, "inference output");
         }
+    }
+
+    /// The standardisation kernel (plain Flex) equals burn's ops (autodiff Flex) on filters
+    /// with a non-zero mean.
+    #[test]
+    fn standardised_filters_equal_burns_ops() {
+        let plain = Device::flex();
+        let w = Tensor::<4>::random([5, 3, 3, 3], Distribution::Uniform(-1.0, 3.0), &plain);
+        let ours = values(standardize_filters(w.clone(), 1e-5));
+        let autodiff = Device::flex().autodiff();
+        let reference = values(standardize_filters(
+            Tensor::from_data(w.into_data(), &autodiff),
+            1e-5,
+        ));
+        assert_close(&ours, &reference, "standardised filters");
     }
 
     /// Off the training path (plain Flex, i.e. inference) the running statistics are used, as
