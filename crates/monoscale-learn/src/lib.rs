@@ -17,3 +17,4 @@ pub mod scale;
 pub mod upsample;
 
 mod flex_values;
+mod window;

@@ -16,6 +16,8 @@
 
 use rayon::prelude::*;
 
+use crate::window::inside_outputs;
+
 mod winograd;
 
 /// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
@@ -959,15 +961,7 @@ fn reflect(padded: usize, pad: usize, len: usize) -> usize {
 /// the image (the others read zero padding).
 fn valid_columns(geo: &ConvGeometry, kx: usize) -> (usize, usize) {
     let [_, out_w] = geo.output().expect("valid geometry");
-    let (stride, pad, width) = (geo.stride[1], geo.padding[1], geo.input[1]);
-    // ix = ox·stride + kx − pad must satisfy 0 ≤ ix < width.
-    let first = pad.saturating_sub(kx).div_ceil(stride);
-    let last = if width + pad > kx {
-        ((width + pad - kx - 1) / stride + 1).min(out_w)
-    } else {
-        0
-    };
-    (first.min(last), last)
+    inside_outputs(out_w, geo.input[1], geo.stride[1], geo.padding[1], kx)
 }
 
 simd_kernel! {

@@ -57,7 +57,7 @@ struct PlaneAffine {
 
 impl PlaneAffine {
     fn new(mean: f32, variance: f32, (gamma, beta): (f32, f32), epsilon: f64, relu: bool) -> Self {
-        let inv_std = 1.0 / (f64::from(variance) + epsilon).sqrt();
+        let inv_std = inverse_std(variance, epsilon);
         Self {
             mean,
             scale: (f64::from(gamma) * inv_std) as f32,
@@ -65,6 +65,11 @@ impl PlaneAffine {
             relu,
         }
     }
+}
+
+/// `1/√(σ² + ε)`.
+fn inverse_std(variance: f32, epsilon: f64) -> f64 {
+    1.0 / (f64::from(variance) + epsilon).sqrt()
 }
 
 /// The batch norm's [`PlaneAffine`] of every channel.
@@ -160,7 +165,7 @@ pub fn batch_norm_train_backward(
     let inv_std: Vec<f64> = stats
         .variance
         .iter()
-        .map(|v| 1.0 / (f64::from(*v) + epsilon).sqrt())
+        .map(|v| inverse_std(*v, epsilon))
         .collect();
     let grad_beta: Vec<f32> = sums.iter().map(|s| s.0 as f32).collect();
     let grad_gamma: Vec<f32> = sums
@@ -377,7 +382,7 @@ pub fn group_norm_backward(
     let inv_std: Vec<f64> = stats
         .variance
         .iter()
-        .map(|v| 1.0 / (f64::from(*v) + epsilon).sqrt())
+        .map(|v| inverse_std(*v, epsilon))
         .collect();
     let (mut grad_gamma, mut grad_beta) =
         (vec![0.0f64; shape.channels], vec![0.0f64; shape.channels]);

@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use crate::window::inside_outputs;
+
 /// Shape of one max pooling: planes (batch × channels), input size, window, stride and
 /// padding, each `[vertical, horizontal]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -150,14 +152,7 @@ fn pool_plane(geo: &PoolGeometry, plane: &[f32], out: &mut [f32], mut indices: O
 /// inside the image.
 fn valid_columns(geo: &PoolGeometry, kx: usize) -> (usize, usize) {
     let [_, out_w] = geo.output().expect("valid geometry");
-    let (stride, pad, width) = (geo.stride[1], geo.padding[1], geo.input[1]);
-    let first = pad.saturating_sub(kx).div_ceil(stride);
-    let last = if width + pad > kx {
-        ((width + pad - kx - 1) / stride + 1).min(out_w)
-    } else {
-        0
-    };
-    (first.min(last), last)
+    inside_outputs(out_w, geo.input[1], geo.stride[1], geo.padding[1], kx)
 }
 
 /// The input values one window tap reads for a run of outputs: `src[start + i·stride]`, at
