@@ -17,4 +17,6 @@ pub mod scale;
 pub mod upsample;
 
 mod flex_values;
+mod scratch;
 mod window;
+mod zeros;

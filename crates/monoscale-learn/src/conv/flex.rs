@@ -16,7 +16,7 @@ use crate::flex_values::{contiguous, f32_values, from_values};
 
 use super::ConvSpec;
 use super::kernels::{
-    Activation, ConvGeometry, conv2d_bias_grad, conv2d_forward, conv2d_input_grad,
+    Activation, ConvGeometry, Epilogue, conv2d_bias_grad, conv2d_forward, conv2d_input_grad,
     conv2d_weight_grad,
 };
 
@@ -44,17 +44,92 @@ impl BandedConvBackend for Flex {
         bias: FlexTensor,
         spec: ConvSpec,
     ) -> FlexTensor {
-        let geo = geometry(&x, &weight, &spec);
-        let out = conv2d_forward(
-            &geo,
-            &f32_values(&x),
-            &f32_values(&weight),
-            Some(&f32_values(&bias)),
-            spec.activation,
-        );
-        let [out_h, out_w] = geo.output().expect("checked by conv::conv2d_fused");
-        from_values(out, [geo.batch, geo.c_out, out_h, out_w])
+        let bias = f32_values(&bias);
+        forward(
+            &x,
+            &weight,
+            &spec,
+            Epilogue::new(Some(&bias), spec.activation),
+        )
     }
+}
+
+/// Backends that run inference convolutions with a per-channel scale and an optional residual
+/// in the kernels' epilogue ([`super::conv2d_affine`]). Flex only: these ops have no backward
+/// step, and the callers take burn's ops on autodiff devices.
+#[backend_extension(Flex)]
+pub trait AffineConvBackend: Backend {
+    /// `act(conv2d(x, weight) · scale + bias)` per output channel.
+    ///
+    /// # Shapes
+    /// `x`: `[B, C_in, H, W]`, `weight`: `[C_out, C_in, k_h, k_w]`, `scale` and `bias`:
+    /// `[C_out]`; returns `[B, C_out, H_out, W_out]`.
+    fn affine_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self>;
+
+    /// `act(conv2d(x, weight) · scale + bias + residual)` per output channel.
+    ///
+    /// # Shapes
+    /// As [`Self::affine_conv2d`], with `residual` shaped like the output.
+    fn affine_residual_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        residual: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self>;
+}
+
+impl AffineConvBackend for Flex {
+    fn affine_conv2d(
+        x: FlexTensor,
+        weight: FlexTensor,
+        scale: FlexTensor,
+        bias: FlexTensor,
+        spec: ConvSpec,
+    ) -> FlexTensor {
+        let (scale, bias) = (f32_values(&scale), f32_values(&bias));
+        let epilogue = Epilogue {
+            scale: Some(&scale),
+            bias: Some(&bias),
+            residual: None,
+            activation: spec.activation,
+        };
+        forward(&x, &weight, &spec, epilogue)
+    }
+
+    fn affine_residual_conv2d(
+        x: FlexTensor,
+        weight: FlexTensor,
+        scale: FlexTensor,
+        bias: FlexTensor,
+        residual: FlexTensor,
+        spec: ConvSpec,
+    ) -> FlexTensor {
+        let (scale, bias) = (f32_values(&scale), f32_values(&bias));
+        let residual = f32_values(&residual);
+        let epilogue = Epilogue {
+            scale: Some(&scale),
+            bias: Some(&bias),
+            residual: Some(&residual),
+            activation: spec.activation,
+        };
+        forward(&x, &weight, &spec, epilogue)
+    }
+}
+
+/// The forward kernel on Flex tensors (shapes checked by the callers in `conv`).
+fn forward(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec, epilogue: Epilogue) -> FlexTensor {
+    let geo = geometry(x, weight, spec);
+    let out = conv2d_forward(&geo, &f32_values(x), &f32_values(weight), &epilogue);
+    let [out_h, out_w] = geo.output().expect("checked by the callers in conv");
+    from_values(out, [geo.batch, geo.c_out, out_h, out_w])
 }
 
 impl<C: CheckpointStrategy> BandedConvBackend for Autodiff<Flex, C> {

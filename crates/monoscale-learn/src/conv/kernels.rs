@@ -16,6 +16,9 @@
 
 use rayon::prelude::*;
 
+use crate::scratch::Scratch;
+use crate::zeros::zeros;
+
 use crate::window::inside_outputs;
 
 mod winograd;
@@ -86,12 +89,6 @@ impl Activation {
         }
     }
 
-    /// `v ← act(v + offset)` in place: the bias and activation epilogue of one band, applied
-    /// while the band's output is still in cache.
-    fn apply(self, values: &mut [f32], offset: f32) {
-        apply_epilogue(self, values, offset);
-    }
-
     /// Turns the gradient with respect to the activated output `y` into the gradient with
     /// respect to the convolution's output, using only `y`: ReLU passes where `y > 0`; ELU's
     /// derivative is 1 for `y > 0` and `alpha·exp(x) = y + alpha` elsewhere.
@@ -116,25 +113,104 @@ simd_kernel! {
     }
 }
 
+/// What the forward kernels do to each channel sum before writing it:
+/// `out = act(sum · scale[o] + bias[o] + residual)`, applied to a band's output while it is
+/// still in cache. The scale and residual are for inference: a BatchNorm on running statistics
+/// (its per-channel scale, instead of a scaled copy of the weight) and a ResNet block's
+/// shortcut (added before the ReLU, instead of two more passes over the output). The
+/// autodiff step differentiates the bias and activation only.
+#[derive(Debug, Clone, Copy)]
+pub struct Epilogue<'a> {
+    /// Per-output-channel factor `[C_out]` (1 when absent).
+    pub scale: Option<&'a [f32]>,
+    /// Per-output-channel offset `[C_out]` (0 when absent).
+    pub bias: Option<&'a [f32]>,
+    /// Added before the activation, shaped like the output `[B, C_out, H_out, W_out]`.
+    pub residual: Option<&'a [f32]>,
+    /// Applied last.
+    pub activation: Activation,
+}
+
+impl<'a> Epilogue<'a> {
+    /// The bias and activation only (what training and the gradient kernels use).
+    pub fn new(bias: Option<&'a [f32]>, activation: Activation) -> Self {
+        Self {
+            scale: None,
+            bias,
+            residual: None,
+            activation,
+        }
+    }
+
+    /// Applies the epilogue in place to `values`, the outputs of channel `channel` that start
+    /// at index `start` of the whole output.
+    fn apply(&self, values: &mut [f32], channel: usize, start: usize) {
+        let scale = self.scale.map_or(1.0, |scale| scale[channel]);
+        let offset = self.bias.map_or(0.0, |bias| bias[channel]);
+        let residual = self.residual.map(|r| &r[start..][..values.len()]);
+        apply_epilogue(self.activation, values, [scale, offset], residual);
+    }
+
+    /// Checks the slices' lengths against `geo` (panics with the mismatch, like
+    /// [`conv2d_forward`]'s other checks).
+    fn check(&self, geo: &ConvGeometry) {
+        for (what, values) in [("scale", self.scale), ("bias", self.bias)] {
+            if let Some(values) = values {
+                check_lengths(geo, values.len(), geo.c_out, what);
+            }
+        }
+        if let Some(residual) = self.residual {
+            check_lengths(
+                geo,
+                residual.len(),
+                geo.batch * geo.output_len(),
+                "residual",
+            );
+        }
+    }
+}
+
 simd_kernel! {
-    /// [`Activation::apply`]'s loop.
-    fn apply_epilogue(activation: Activation, values: &mut [f32], offset: f32) {
+    /// [`Epilogue::apply`]'s loop: `v ← act(v · scale + offset [+ residual])`.
+    fn apply_epilogue(
+        activation: Activation,
+        values: &mut [f32],
+        [scale, offset]: [f32; 2],
+        residual: Option<&[f32]>,
+    ) {
         match activation {
-            Activation::Identity => values.iter_mut().for_each(|v| *v += offset),
+            Activation::Identity => map_affine(values, scale, offset, residual, |y| y),
             // Written so that a NaN passes through (`f32::max` would turn it into 0).
-            Activation::Relu => values.iter_mut().for_each(|v| {
-                let y = *v + offset;
-                *v = if y < 0.0 { 0.0 } else { y };
-            }),
-            Activation::Elu { alpha } => values.iter_mut().for_each(|v| {
-                let y = *v + offset;
-                *v = if y > 0.0 {
+            Activation::Relu => {
+                map_affine(values, scale, offset, residual, |y| if y < 0.0 { 0.0 } else { y })
+            }
+            Activation::Elu { alpha } => map_affine(values, scale, offset, residual, |y| {
+                if y > 0.0 {
                     y
                 } else {
                     alpha * exp_m1_non_positive(y)
-                };
+                }
             }),
         }
+    }
+}
+
+/// `v ← f(v · scale + offset [+ residual])`, inlined into [`apply_epilogue`]'s
+/// target-specific versions.
+#[inline(always)]
+fn map_affine(
+    values: &mut [f32],
+    scale: f32,
+    offset: f32,
+    residual: Option<&[f32]>,
+    f: impl Fn(f32) -> f32,
+) {
+    match residual {
+        Some(residual) => values
+            .iter_mut()
+            .zip(residual)
+            .for_each(|(v, r)| *v = f(*v * scale + offset + r)),
+        None => values.iter_mut().for_each(|v| *v = f(*v * scale + offset)),
     }
 }
 
@@ -280,33 +356,31 @@ pub fn conv2d_forward(
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
-    activation: Activation,
+    epilogue: &Epilogue,
 ) -> Vec<f32> {
     check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
-    if let Some(bias) = bias {
-        check_lengths(geo, bias.len(), geo.c_out, "bias");
-    }
+    epilogue.check(geo);
     if winograd::applies(geo) {
-        return winograd::forward(geo, x, weight, bias, activation);
+        return winograd::forward(geo, x, weight, epilogue);
     }
     if splits_channels(geo) {
-        return forward_by_channels(geo, x, weight, bias, activation);
+        return forward_by_channels(geo, x, weight, epilogue);
     }
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let plane = out_h * out_w;
-    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
+    let mut out = zeros(geo.batch * geo.output_len());
     let out_ptr = SharedMut(out.as_mut_ptr());
     let k = geo.col_rows();
     for_each_band_chunk(geo.bands(1), |bands| {
-        let mut col = Vec::new();
+        let mut col = Scratch::take();
         for band in bands {
             let n = band.rows.len() * out_w;
             let image = &x[band.image * geo.input_len()..][..geo.input_len()];
             let band_start = geo.band_start(band);
             if !geo.streams() {
-                im2col(geo, image, band.rows.clone(), resize(&mut col, k * n));
+                let col = col.slice(k * n);
+                im2col(geo, image, band.rows.clone(), col);
                 // SAFETY: the band's output rows of image `band.image` (in every channel) are
                 // written by this band only, and the `C_out × n` block at row stride `plane`
                 // stays inside `out`; `col` is this thread's own buffer.
@@ -333,7 +407,7 @@ pub fn conv2d_forward(
                 forward_band_streamed(geo, image, weight, band.rows.clone(), &mut channels);
             }
             for (channel, values) in channels.iter_mut().enumerate() {
-                activation.apply(values, bias.map_or(0.0, |bias| bias[channel]));
+                epilogue.apply(values, channel, band_start + channel * plane);
             }
         }
     });
@@ -366,13 +440,12 @@ fn forward_by_channels(
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
-    activation: Activation,
+    epilogue: &Epilogue,
 ) -> Vec<f32> {
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let (plane, k) = (out_h * out_w, geo.col_rows());
-    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
-    let mut col = vec![0.0f32; k * plane];
+    let mut out = zeros(geo.batch * geo.output_len());
+    let mut col = zeros(k * plane);
     // Blocks of output channels, a multiple of gemm's 16-row kernel, one or two per thread.
     let threads = rayon::current_num_threads().max(1);
     let block = geo
@@ -382,6 +455,7 @@ fn forward_by_channels(
         .min(geo.c_out)
         .max(1);
     for (image, out) in out.chunks_exact_mut(geo.output_len()).enumerate() {
+        let image_start = image * geo.output_len();
         let image = &x[image * geo.input_len()..][..geo.input_len()];
         im2col(geo, image, 0..out_h, &mut col);
         out.par_chunks_mut(block * plane)
@@ -401,7 +475,8 @@ fn forward_by_channels(
                     );
                 }
                 for (channel, values) in out.chunks_exact_mut(plane).enumerate() {
-                    activation.apply(values, bias.map_or(0.0, |bias| bias[first + channel]));
+                    let channel = first + channel;
+                    epilogue.apply(values, channel, image_start + channel * plane);
                 }
             });
     }
@@ -464,7 +539,8 @@ fn input_grad_as_convolution(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32
         }
     }
     let transposed = transposed_geometry(geo);
-    let grad = conv2d_forward(&transposed, grad_out, &flipped, None, Activation::Identity);
+    let identity = Epilogue::new(None, Activation::Identity);
+    let grad = conv2d_forward(&transposed, grad_out, &flipped, &identity);
     match geo.border {
         Border::Zeros => grad,
         Border::Reflect => fold_reflected_border(geo, &grad),
@@ -500,7 +576,7 @@ fn fold_reflected_border(geo: &ConvGeometry, padded: &[f32]) -> Vec<f32> {
     let [h, w] = geo.input;
     let [ph, pw] = geo.padding;
     let (padded_h, padded_w) = (h + 2 * ph, w + 2 * pw);
-    let mut grad = vec![0.0f32; geo.batch * geo.input_len()];
+    let mut grad = zeros(geo.batch * geo.input_len());
     for (dst, src) in grad
         .chunks_exact_mut(h * w)
         .zip(padded.chunks_exact(padded_h * padded_w))
@@ -529,7 +605,7 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
     let plane = out_h * out_w;
     let k = geo.col_rows();
     let [h, w] = geo.input;
-    let mut grad_x = vec![0.0f32; geo.batch * geo.input_len()];
+    let mut grad_x = zeros(geo.batch * geo.input_len());
     let grad_ptr = SharedMut(grad_x.as_mut_ptr());
     let (even, odd): (Vec<Band>, Vec<Band>) = geo
         .bands(geo.scatter_min_rows())
@@ -537,10 +613,10 @@ fn input_grad_by_scatter(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -
         .partition(|band| band.index % 2 == 0);
     for phase in [even, odd] {
         for_each_band_chunk(phase, |bands| {
-            let mut col = Vec::new();
+            let mut col = Scratch::take();
             for band in bands {
                 let n = band.rows.len() * out_w;
-                let col = resize(&mut col, k * n);
+                let col = col.slice(k * n);
                 // SAFETY: `grad_out` is read only; `col` is this thread's own buffer.
                 unsafe {
                     let src = grad_out.as_ptr().add(geo.band_start(band));
@@ -590,7 +666,7 @@ pub fn conv2d_weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
     let k = geo.col_rows();
     let partials = map_band_chunks(geo.bands(1), |bands| {
         let mut grad_w = vec![0.0f32; geo.c_out * k];
-        let mut col = Vec::new();
+        let mut col = Scratch::take();
         for band in bands {
             let n = band.rows.len() * out_w;
             let image = &x[band.image * geo.input_len()..][..geo.input_len()];
@@ -599,7 +675,7 @@ pub fn conv2d_weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
                 weight_grad_band_streamed(geo, image, &grads, band.rows.clone(), &mut grad_w);
                 continue;
             }
-            let col = resize(&mut col, k * n);
+            let col = col.slice(k * n);
             im2col(geo, image, band.rows.clone(), col);
             // SAFETY: `grad_w` and `col` are this thread's own; `grad_out` is read only.
             unsafe {
@@ -1090,13 +1166,6 @@ fn sum_vectors(mut parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
     total
 }
 
-/// Grows or shrinks `buffer` to `len` elements and returns it (contents are overwritten by
-/// the caller).
-fn resize(buffer: &mut Vec<f32>, len: usize) -> &mut [f32] {
-    buffer.resize(len, 0.0);
-    &mut buffer[..len]
-}
-
 fn check_lengths(geo: &ConvGeometry, got: usize, expected: usize, what: &str) {
     assert!(geo.is_valid(), "invalid convolution geometry {geo:?}");
     assert_eq!(got, expected, "{what} length for {geo:?}");
@@ -1248,7 +1317,7 @@ mod tests {
             let w = random(&mut rng, geo.c_out * geo.col_rows());
             let b = random(&mut rng, geo.c_out);
             for bias in [None, Some(b.as_slice())] {
-                let ours = conv2d_forward(&geo, &x, &w, bias, Activation::Identity);
+                let ours = conv2d_forward(&geo, &x, &w, &Epilogue::new(bias, Activation::Identity));
                 assert_close(&ours, &naive_forward(&geo, &x, &w, bias), "forward", &geo);
             }
         }
@@ -1292,7 +1361,7 @@ mod tests {
                 .into_iter()
                 .map(relu)
                 .collect();
-            let ours = conv2d_forward(&geo, &x, &w, Some(&b), Activation::Relu);
+            let ours = conv2d_forward(&geo, &x, &w, &Epilogue::new(Some(&b), Activation::Relu));
             assert_close(&ours, &reference, "forward", &geo);
         }
     }
@@ -1326,7 +1395,7 @@ mod tests {
         let terms = geo.col_rows() as f64;
         let u = f64::from(f32::EPSILON) / 2.0;
         let gamma = terms * u / (1.0 - terms * u);
-        let ours = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+        let ours = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, Activation::Identity));
         for (i, ((a, b), m)) in ours.iter().zip(&reference).zip(&magnitudes).enumerate() {
             let error = (f64::from(*a) - b).abs();
             assert!(error <= gamma * m, "[{i}]: {a} vs {b}, bound {}", gamma * m);
@@ -1425,7 +1494,7 @@ mod tests {
             let x = random(&mut rng, geo.batch * geo.input_len());
             let w = random(&mut rng, geo.c_out * geo.col_rows());
             let reference = naive_forward(&geo, &x, &w, None);
-            let ours = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+            let ours = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, Activation::Identity));
             assert_close(&ours, &reference, "forward", &geo);
             let g = random(&mut rng, geo.batch * geo.output_len());
             let lhs: f64 = reference
@@ -1489,7 +1558,7 @@ mod tests {
         x[0] = f32::NAN;
         let w = vec![0.1f32; geo.c_out * geo.col_rows()];
         for activation in [Activation::Relu, Activation::Elu { alpha: 1.0 }] {
-            let out = conv2d_forward(&geo, &x, &w, None, activation);
+            let out = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, activation));
             assert!(out[0].is_nan(), "{activation:?} hid a NaN");
         }
         assert!(exp_m1_non_positive(f32::NAN).is_nan());
@@ -1516,14 +1585,14 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(5);
         let x = random(&mut rng, geo.batch * geo.input_len());
         let w = random(&mut rng, geo.c_out * geo.col_rows());
-        let plain = conv2d_forward(&geo, &x, &w, None, Activation::Identity);
+        let plain = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, Activation::Identity));
         for (activation, f) in [
             (Activation::Relu, (|v: f32| v.max(0.0)) as fn(f32) -> f32),
             (Activation::Elu { alpha: 0.7 }, |v: f32| {
                 if v > 0.0 { v } else { 0.7 * (v.exp() - 1.0) }
             }),
         ] {
-            let fused = conv2d_forward(&geo, &x, &w, None, activation);
+            let fused = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, activation));
             for (a, p) in fused.iter().zip(&plain) {
                 assert!((a - f(*p)).abs() < 1e-6, "{activation:?}: {a} vs {}", f(*p));
             }

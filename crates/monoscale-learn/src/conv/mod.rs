@@ -18,7 +18,7 @@ use burn::tensor::activation::{elu, relu};
 use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Tensor, TensorData};
 
-use flex::BandedConvBackend;
+use flex::{AffineConvBackend, BandedConvBackend};
 use kernels::ConvGeometry;
 pub use kernels::{Activation, Border};
 
@@ -76,6 +76,126 @@ pub fn conv2d_fused(
     )
 }
 
+/// `activation(conv2d(pad(x), weight) · scale + bias [+ residual])` per output channel, for
+/// inference: a convolution followed by a BatchNorm on running statistics (`scale`, `bias`)
+/// and, in a ResNet block, the shortcut added before the ReLU.
+///
+/// On Flex without autodiff one kernel applies the scale, bias, residual and activation as
+/// it writes the output (no scaled copy of the weight, no extra passes over the output).
+/// Elsewhere the scale is folded into a copy of the weight and the residual added with
+/// burn's ops, which also differentiate it. Same values either way (tested).
+///
+/// # Shapes
+/// `x`: `[B, C_in, H, W]`, `weight`: `[C_out, C_in, k_h, k_w]`, `scale` and `bias`:
+/// `[C_out]`, `residual`: the output's shape; returns `[B, C_out, H_out, W_out]`.
+pub fn conv2d_affine(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    scale: Tensor<1>,
+    bias: Tensor<1>,
+    residual: Option<Tensor<4>>,
+    spec: ConvSpec,
+) -> Tensor<4> {
+    if runs_affine(&x, &weight, &scale, &bias, &residual, &spec) {
+        let (x, weight) = (x.into_dispatch(), weight.into_dispatch());
+        let (scale, bias) = (scale.into_dispatch(), bias.into_dispatch());
+        let out = match residual {
+            Some(residual) => <Dispatch as AffineConvBackend>::affine_residual_conv2d(
+                x,
+                weight,
+                scale,
+                bias,
+                residual.into_dispatch(),
+                spec,
+            ),
+            None => <Dispatch as AffineConvBackend>::affine_conv2d(x, weight, scale, bias, spec),
+        };
+        return Tensor::from_dispatch(out);
+    }
+    let c_out = weight.dims()[0];
+    let weight = weight * scale.reshape([c_out, 1, 1, 1]); // [C_out, C_in, k_h, k_w]
+    match residual {
+        None => conv2d_fused(x, weight, Some(bias), spec),
+        Some(residual) => {
+            let linear = ConvSpec {
+                activation: Activation::Identity,
+                ..spec
+            };
+            activate(
+                conv2d_fused(x, weight, Some(bias), linear) + residual,
+                spec.activation,
+            )
+        }
+    }
+}
+
+/// True when [`conv2d_affine`] runs as one kernel: the banded kernels apply, the device has
+/// no autodiff (the kernel has no backward step), and `scale` and `residual` fit.
+fn runs_affine(
+    x: &Tensor<4>,
+    weight: &Tensor<4>,
+    scale: &Tensor<1>,
+    bias: &Tensor<1>,
+    residual: &Option<Tensor<4>>,
+    spec: &ConvSpec,
+) -> bool {
+    let [batch, _, _, _] = x.dims();
+    let [c_out, _, _, _] = weight.dims();
+    let output = geometry(x.dims(), weight.dims(), spec).output();
+    let residual_fits = residual.as_ref().is_none_or(|r| {
+        let [_, _, h, w] = r.dims();
+        r.dtype() == DType::F32 && r.dims()[..2] == [batch, c_out] && output == Some([h, w])
+    });
+    // Every input, not only `x`: a module made `valid()` can still hold autodiff tensors
+    // (its running statistics) next to an inference input.
+    let no_autodiff = [x.device(), weight.device(), scale.device(), bias.device()]
+        .into_iter()
+        .chain(residual.as_ref().map(|r| r.device()))
+        .all(|device| !device.is_autodiff());
+    runs_banded(x, weight, &Some(bias.clone()), spec)
+        && no_autodiff
+        && scale.dims() == [c_out]
+        && scale.dtype() == DType::F32
+        && residual_fits
+}
+
+/// [`conv2d_affine`] with a burn [`Conv2d`] module's weight, stride and padding; its own bias,
+/// if any, is scaled with the sums: `activation((conv(x) + conv.bias) · scale + bias
+/// [+ residual])`. `Same` or uneven padding, dilation and groups go to the module's forward
+/// and burn's ops.
+///
+/// # Shapes
+/// `x`: `[B, C_in, H, W]`, `scale` and `bias`: `[C_out]`, `residual`: the output's shape;
+/// returns `[B, C_out, H_out, W_out]`.
+pub fn forward_affine(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    scale: Tensor<1>,
+    bias: Tensor<1>,
+    residual: Option<Tensor<4>>,
+    activation: Activation,
+) -> Tensor<4> {
+    let bias = match &conv.bias {
+        Some(own) => own.val() * scale.clone() + bias,
+        None => bias,
+    }; // [C_out]
+    match module_spec(conv, activation) {
+        Some(spec) => conv2d_affine(x, conv.weight.val(), scale, bias, residual, spec),
+        None => {
+            let c_out = scale.dims()[0];
+            let mut module = conv.clone();
+            module.bias = None;
+            let y = module.forward(x) * scale.reshape([1, c_out, 1, 1])
+                + bias.reshape([1, c_out, 1, 1]); // [B, C_out, H_out, W_out]
+            let y = match residual {
+                Some(residual) => y + residual,
+                None => y,
+            };
+            activate(y, activation)
+        }
+    }
+}
+
 /// Applies a burn [`Conv2d`] module (its weight, bias, stride and padding) through
 /// [`conv2d_fused`]; `Same` or uneven padding, dilation and groups go to the module's own
 /// forward (and `activation` is applied after it).
@@ -100,30 +220,33 @@ pub fn forward_with(
     bias: Option<Tensor<1>>,
     activation: Activation,
 ) -> Tensor<4> {
-    let padding = match conv.padding {
-        PaddingConfig2d::Valid => Some([0, 0]),
-        PaddingConfig2d::Explicit(top, left, bottom, right) => {
-            (top == bottom && left == right).then_some([top, left])
-        }
-        PaddingConfig2d::Same => None,
-    };
-    match padding {
-        Some(padding) if conv.dilation == [1, 1] && conv.groups == 1 => {
-            let spec = ConvSpec {
-                stride: conv.stride,
-                padding,
-                border: Border::Zeros,
-                activation,
-            };
-            conv2d_fused(x, weight, bias, spec)
-        }
-        _ => {
+    match module_spec(conv, activation) {
+        Some(spec) => conv2d_fused(x, weight, bias, spec),
+        None => {
             let mut module = conv.clone();
             module.weight = burn::module::Param::from_tensor(weight);
             module.bias = bias.map(burn::module::Param::from_tensor);
             activate(module.forward(x), activation)
         }
     }
+}
+
+/// The [`ConvSpec`] of a module with symmetric explicit (or no) padding, dilation 1 and one
+/// group, with `activation`; `None` for what the kernels do not cover.
+fn module_spec(conv: &Conv2d, activation: Activation) -> Option<ConvSpec> {
+    let padding = match conv.padding {
+        PaddingConfig2d::Valid => Some([0, 0]),
+        PaddingConfig2d::Explicit(top, left, bottom, right) => {
+            (top == bottom && left == right).then_some([top, left])
+        }
+        PaddingConfig2d::Same => None,
+    }?;
+    (conv.dilation == [1, 1] && conv.groups == 1).then_some(ConvSpec {
+        stride: conv.stride,
+        padding,
+        border: Border::Zeros,
+        activation,
+    })
 }
 
 /// `activation(x)` with burn's element-wise ops (the unfused path).
@@ -305,6 +428,92 @@ mod tests {
         let options = ConvOptions::new([1, 2], [1, 0], [1, 1], 1);
         let burns = burn::tensor::module::conv2d(x, w, Some(b), options);
         assert_close(&values(ours), &values(burns), "values");
+    }
+
+    /// The one-kernel affine path (scale, bias, residual and activation in the epilogue)
+    /// equals burn's convolution followed by the same per-channel map, residual add and
+    /// activation, on every kernel path: banded im2col (stem, strided), Winograd, the channel
+    /// split of deep low-resolution layers, and a reflected border.
+    #[test]
+    fn affine_path_equals_burns_ops() {
+        let device = Device::flex();
+        let zeros = |stride, padding, activation| ConvSpec {
+            stride,
+            padding,
+            border: Border::Zeros,
+            activation,
+        };
+        let reflect_elu = ConvSpec {
+            border: Border::Reflect,
+            ..zeros([1, 1], [1, 1], Activation::Elu { alpha: 1.0 })
+        };
+        let cases = [
+            (
+                [2, 3, 16, 20],
+                [4, 3, 7, 7],
+                zeros([2, 2], [3, 3], Activation::Relu),
+            ),
+            (
+                [1, 5, 8, 10],
+                [6, 5, 1, 1],
+                zeros([2, 2], [0, 0], Activation::Identity),
+            ),
+            (
+                [2, 16, 9, 10],
+                [6, 16, 3, 3],
+                zeros([1, 1], [1, 1], Activation::Relu),
+            ),
+            (
+                [1, 64, 3, 5],
+                [20, 64, 3, 3],
+                zeros([1, 1], [1, 1], Activation::Relu),
+            ),
+            ([2, 4, 6, 7], [3, 4, 3, 3], reflect_elu),
+        ];
+        let random = |shape| Tensor::<4>::random(shape, Distribution::Default, &device);
+        let channels = |n, lo, hi| Tensor::<1>::random([n], Distribution::Uniform(lo, hi), &device);
+        for (x_shape, w_shape, spec) in cases {
+            let (x, w) = (random(x_shape), random(w_shape));
+            let c_out = w_shape[0];
+            let (scale, bias) = (channels(c_out, 0.2, 3.0), channels(c_out, -1.0, 1.0));
+            let linear = conv2d_fused(
+                x.clone(),
+                w.clone(),
+                None,
+                ConvSpec {
+                    activation: Activation::Identity,
+                    ..spec
+                },
+            );
+            let residual = random(linear.dims());
+            let mapped = linear * scale.clone().reshape([1, c_out, 1, 1])
+                + bias.clone().reshape([1, c_out, 1, 1]);
+            for with_residual in [false, true] {
+                let residual = with_residual.then(|| residual.clone());
+                assert!(runs_affine(&x, &w, &scale, &bias, &residual, &spec));
+                let ours = conv2d_affine(
+                    x.clone(),
+                    w.clone(),
+                    scale.clone(),
+                    bias.clone(),
+                    residual.clone(),
+                    spec,
+                );
+                let reference = match residual {
+                    Some(residual) => mapped.clone() + residual,
+                    None => mapped.clone(),
+                };
+                let reference = activate(reference, spec.activation);
+                let case = format!("{x_shape:?} * {w_shape:?} {spec:?} residual {with_residual}");
+                assert_close(&values(ours), &values(reference), &case);
+            }
+        }
+        // With autodiff the scale is folded into the weight instead (differentiable).
+        let autodiff = device.clone().autodiff();
+        let x = Tensor::<4>::random([1, 3, 6, 6], Distribution::Default, &autodiff);
+        let (w, scale) = (random([2, 3, 3, 3]), channels(2, 0.5, 1.0));
+        let spec = zeros([1, 1], [1, 1], Activation::Relu);
+        assert!(!runs_affine(&x, &w, &scale, &scale, &None, &spec));
     }
 
     #[test]

@@ -7,7 +7,6 @@ use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
@@ -140,12 +139,11 @@ impl BasicBlock {
     /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, H / stride, W / stride]`.
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let shortcut = match &self.downsample {
-            Some((conv, bn)) => conv_bn(conv, bn, x.clone(), Activation::Identity), // [B, C_out, H/s, W/s]
+            Some((conv, bn)) => conv_bn(conv, bn, x.clone(), None, Activation::Identity), // [B, C_out, H/s, W/s]
             None => x.clone(),
         };
-        let y = conv_bn(&self.conv1, &self.bn1, x, Activation::Relu); // [B, C_out, H/s, W/s]
-        let y = conv_bn(&self.conv2, &self.bn2, y, Activation::Identity); // [B, C_out, H/s, W/s]
-        relu(y + shortcut)
+        let y = conv_bn(&self.conv1, &self.bn1, x, None, Activation::Relu); // [B, C_out, H/s, W/s]
+        conv_bn(&self.conv2, &self.bn2, y, Some(shortcut), Activation::Relu) // [B, C_out, H/s, W/s]
     }
 }
 
@@ -183,7 +181,7 @@ impl ResNet18Encoder {
     pub fn forward(&self, image: Tensor<4>) -> Result<EncoderFeatures, NetError> {
         check_shape("image", &image, 3, self.image_height, self.image_width)?;
         let x = normalize_image(image); // [B, 3, H, W]
-        let f0 = conv_bn(&self.conv1, &self.bn1, x, Activation::Relu); // [B, c0, H/2, W/2]
+        let f0 = conv_bn(&self.conv1, &self.bn1, x, None, Activation::Relu); // [B, c0, H/2, W/2]
         let pool = PoolSpec {
             kernel: [3, 3],
             stride: [2, 2],
@@ -198,30 +196,38 @@ impl ResNet18Encoder {
     }
 }
 
-/// `activation(bn(conv(x)))`. When the BatchNorm uses its running statistics (no autodiff,
-/// or the layer frozen: burn's own rule in `BatchNorm::forward`) it is an affine map per
-/// channel, folded into the convolution: weight·γ/σ and bias β + (b − μ)·γ/σ with
-/// σ = √(running_var + ε), one kernel pass with the activation fused instead of three.
-/// Training with batch statistics goes through `norm::batch_norm` (the activation fused).
+/// `activation(bn(conv(x)) [+ residual])` (the residual is a block's shortcut). When the
+/// BatchNorm uses its running statistics (no autodiff, or the layer frozen: burn's own rule in
+/// `BatchNorm::forward`) it is an affine map per channel, scale γ/σ and bias β − μ·γ/σ with
+/// σ = √(running_var + ε), applied by the convolution's epilogue with the residual and the
+/// activation ([`conv::forward_affine`]): one kernel pass instead of four. Training with
+/// batch statistics goes through `norm::batch_norm` (the activation fused when there is no
+/// residual).
 ///
 /// # Shapes
-/// `x`: `[B, C_in, H, W]`; returns `[B, C_out, H_out, W_out]`.
-fn conv_bn(conv: &Conv2d, bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
+/// `x`: `[B, C_in, H, W]`, `residual`: the output's shape; returns `[B, C_out, H_out, W_out]`.
+fn conv_bn(
+    conv: &Conv2d,
+    bn: &BatchNorm,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    activation: Activation,
+) -> Tensor<4> {
     let batch_statistics = x.device().is_autodiff() && bn.training.val().is_enabled();
     if batch_statistics {
-        return norm::batch_norm(bn, conv::forward(conv, x, Activation::Identity), activation);
+        let y = conv::forward(conv, x, Activation::Identity);
+        return match residual {
+            None => norm::batch_norm(bn, y, activation),
+            Some(residual) => conv::activate(
+                norm::batch_norm(bn, y, Activation::Identity) + residual,
+                activation,
+            ),
+        };
     }
-    let [c_out, _, _, _] = conv.weight.dims();
     let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt(); // [C_out]
-    let weight = conv.weight.val() * scale.clone().reshape([c_out, 1, 1, 1]); // [C_out, C_in, k, k]
-    let centre = match &conv.bias {
-        Some(bias) => bias.val() - bn.running_mean.value(),
-        None => -bn.running_mean.value(),
-    }; // [C_out]
-    let bias = bn.beta.val() + centre * scale; // [C_out]
-    conv::forward_with(conv, x, weight, Some(bias), activation)
+    let bias = bn.beta.val() - bn.running_mean.value() * scale.clone(); // [C_out]
+    conv::forward_affine(conv, x, scale, bias, residual, activation)
 }
-
 fn run_layer(blocks: &[BasicBlock], x: Tensor<4>) -> Tensor<4> {
     blocks.iter().fold(x, |x, block| block.forward(x))
 }
@@ -231,11 +237,13 @@ mod tests {
     use super::*;
     use burn::module::RunningState;
     use burn::tensor::Distribution;
+    use burn::tensor::activation::relu;
 
-    /// The folded inference path equals burn's conv → BatchNorm (running statistics) → ReLU,
-    /// with statistics, scale and shift far from the identity.
+    /// The inference path (BatchNorm, shortcut and ReLU in the convolutions' epilogues) equals
+    /// burn's conv → BatchNorm (running statistics) → ReLU → shortcut add → ReLU, with
+    /// statistics, scale and shift far from the identity.
     #[test]
-    fn folded_batch_norm_equals_conv_then_batch_norm() {
+    fn batch_norm_in_the_epilogue_equals_conv_then_batch_norm() {
         let device = Device::flex();
         let mut block = BasicBlock::new(4, 6, 2, &device);
         let random = |n, lo, hi| Tensor::<1>::random([n], Distribution::Uniform(lo, hi), &device);

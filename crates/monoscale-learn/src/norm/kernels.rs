@@ -11,6 +11,8 @@
 
 use rayon::prelude::*;
 
+use crate::zeros::zeros;
+
 use crate::conv::Activation;
 
 /// Shape of the normalised tensor, `[B, C, H·W]`.
@@ -125,7 +127,7 @@ pub fn batch_norm_train_forward(
         epsilon,
         activation == Activation::Relu,
     );
-    let mut out = vec![0.0f32; x.len()];
+    let mut out = zeros(x.len());
     out.par_chunks_mut(shape.plane.max(1))
         .zip(x.par_chunks(shape.plane.max(1)))
         .enumerate()
@@ -182,7 +184,7 @@ pub fn batch_norm_train_backward(
             ((slope) as f32, (-scale * sums[c].0 / samples) as f32)
         })
         .collect();
-    let mut grad_x = vec![0.0f32; x.len()];
+    let mut grad_x = zeros(x.len());
     grad_x
         .par_chunks_mut(shape.plane.max(1))
         .zip(x.par_chunks(shape.plane.max(1)))
@@ -320,7 +322,7 @@ pub fn group_norm_forward(
         .unzip();
     let stats = BatchStatistics { mean, variance };
     let relu = activation == Activation::Relu;
-    let mut out = vec![0.0f32; x.len()];
+    let mut out = zeros(x.len());
     out.par_chunks_mut(shape.plane.max(1))
         .zip(x.par_chunks(shape.plane.max(1)))
         .enumerate()
@@ -397,7 +399,7 @@ pub fn group_norm_backward(
         group_sums[group].1 += gamma_c * sum_gx * inv_std[group];
     }
     let count = (shape.channels / groups * shape.plane).max(1) as f64;
-    let mut grad_x = vec![0.0f32; x.len()];
+    let mut grad_x = zeros(x.len());
     grad_x
         .par_chunks_mut(plane)
         .zip(x.par_chunks(plane))
@@ -420,7 +422,7 @@ pub fn group_norm_backward(
 pub fn standardize_rows(row_len: usize, values: &[f32], epsilon: f64) -> Vec<f32> {
     let row_len = row_len.max(1);
     let count = row_len as f64;
-    let mut out = vec![0.0f32; values.len()];
+    let mut out = zeros(values.len());
     out.par_chunks_mut(row_len)
         .zip(values.par_chunks(row_len))
         .for_each(|(out, row)| {

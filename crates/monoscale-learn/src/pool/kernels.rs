@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use crate::zeros::zeros;
+
 use crate::window::inside_outputs;
 
 /// Shape of one max pooling: planes (batch × channels), input size, window, stride and
@@ -57,7 +59,7 @@ impl PoolGeometry {
 /// Max pooling of every plane: `[planes, H, W]` to `[planes, H_out, W_out]`. The geometry must
 /// be valid and `x` sized to it.
 pub fn max_pool_forward(geo: &PoolGeometry, x: &[f32]) -> Vec<f32> {
-    let mut out = vec![0.0f32; geo.planes * geo.output_plane_len()];
+    let mut out = zeros(geo.planes * geo.output_plane_len());
     out.par_chunks_mut(geo.output_plane_len().max(1))
         .zip(x.par_chunks(geo.plane_len().max(1)))
         .for_each(|(out, plane)| pool_plane(geo, plane, out, None));
@@ -68,7 +70,7 @@ pub fn max_pool_forward(geo: &PoolGeometry, x: &[f32]) -> Vec<f32> {
 /// (`iy·W + ix`), which the gradient needs.
 pub fn max_pool_forward_with_indices(geo: &PoolGeometry, x: &[f32]) -> (Vec<f32>, Vec<u32>) {
     let out_len = geo.planes * geo.output_plane_len();
-    let (mut out, mut indices) = (vec![0.0f32; out_len], vec![0u32; out_len]);
+    let (mut out, mut indices) = (zeros(out_len), zeros(out_len));
     let per_plane = geo.output_plane_len().max(1);
     out.par_chunks_mut(per_plane)
         .zip(indices.par_chunks_mut(per_plane))
@@ -81,7 +83,7 @@ pub fn max_pool_forward_with_indices(geo: &PoolGeometry, x: &[f32]) -> (Vec<f32>
 /// (`indices` from [`max_pool_forward_with_indices`]); windows overlap, so positions can
 /// collect several.
 pub fn max_pool_backward(geo: &PoolGeometry, indices: &[u32], grad_out: &[f32]) -> Vec<f32> {
-    let mut grad = vec![0.0f32; geo.planes * geo.plane_len()];
+    let mut grad = zeros(geo.planes * geo.plane_len());
     let per_plane = geo.output_plane_len().max(1);
     grad.par_chunks_mut(geo.plane_len().max(1))
         .zip(indices.par_chunks(per_plane))

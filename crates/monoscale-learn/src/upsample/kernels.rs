@@ -4,6 +4,8 @@
 
 use rayon::prelude::*;
 
+use crate::zeros::zeros;
+
 /// Planes (batch × channels) and the input plane's height and width.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UpsampleShape {
@@ -27,7 +29,7 @@ impl UpsampleShape {
 /// `[planes, h, w]`, `skip` (when given) and the result `[planes, 2h, 2w]`.
 pub fn upsample_forward(shape: UpsampleShape, x: &[f32], skip: Option<&[f32]>) -> Vec<f32> {
     let w = shape.input[1];
-    let mut out = vec![0.0f32; shape.planes * shape.output_plane()];
+    let mut out = zeros(shape.planes * shape.output_plane());
     // One input row makes two output rows of 2w.
     out.par_chunks_mut(4 * w.max(1))
         .zip(x.par_chunks(w.max(1)))
@@ -54,7 +56,7 @@ pub fn upsample_forward(shape: UpsampleShape, x: &[f32], skip: Option<&[f32]>) -
 /// `grad[2i + a, 2j + b]` over the 2x2 block (the skip's gradient is `grad` itself).
 pub fn upsample_backward(shape: UpsampleShape, grad: &[f32]) -> Vec<f32> {
     let w = shape.input[1];
-    let mut grad_x = vec![0.0f32; shape.planes * shape.input_plane()];
+    let mut grad_x = zeros(shape.planes * shape.input_plane());
     grad_x
         .par_chunks_mut(w.max(1))
         .zip(grad.par_chunks(4 * w.max(1)))

@@ -18,9 +18,12 @@
 
 use rayon::prelude::*;
 
+use crate::scratch::Scratch;
+use crate::zeros::zeros;
+
 use super::{
-    Activation, Band, Border, ConvGeometry, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
-    matmul, reflect, resize, sum_vectors,
+    Band, Border, ConvGeometry, Epilogue, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
+    matmul, reflect, sum_vectors,
 };
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
@@ -135,10 +138,9 @@ pub(super) fn forward(
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
-    activation: Activation,
+    epilogue: &Epilogue,
 ) -> Vec<f32> {
-    forward_tiled::<4, 6, F4x4>(geo, x, weight, bias, activation)
+    forward_tiled::<4, 6, F4x4>(geo, x, weight, epilogue)
 }
 
 /// [`forward`] through any [`Tiling`].
@@ -146,8 +148,7 @@ fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
-    bias: Option<&[f32]>,
-    activation: Activation,
+    epilogue: &Epilogue,
 ) -> Vec<f32> {
     let points = A * A;
     let [out_h, out_w] = geo.output().expect("valid geometry");
@@ -155,18 +156,19 @@ fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
     let filters = transform_filters::<M, A, T>(geo, weight); // [A²][C_out][C_in]
     let bands = tile_bands(geo, tiles, points);
     let plane = out_h * out_w;
-    let mut out = vec![0.0f32; geo.batch * geo.output_len()];
+    let mut out = zeros(geo.batch * geo.output_len());
     let out_ptr = SharedMut(out.as_mut_ptr());
     let input_len = geo.input_len();
     for_each_band_chunk(bands, |bands| {
-        let (mut inputs, mut products, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut inputs, mut products, mut scratch) =
+            (Scratch::take(), Scratch::take(), Scratch::take());
         for band in bands {
             let p = band.rows.len() * tiles[1];
             let image = &x[band.image * input_len..][..input_len];
-            let inputs = resize(&mut inputs, points * geo.c_in * p);
+            let inputs = inputs.slice(points * geo.c_in * p);
             let rows = band.rows.clone();
             transform_inputs::<M, A, T>(geo, image, rows, tiles[1], inputs, &mut scratch);
-            let products = resize(&mut products, points * geo.c_out * p);
+            let products = products.slice(points * geo.c_out * p);
             for point in 0..points {
                 // SAFETY: the three buffers hold `C_out × p`, `C_out × C_in` and `C_in × p`
                 // values at these offsets; `products` is this thread's own.
@@ -209,7 +211,7 @@ fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
                     out_rows,
                     &mut scratch,
                 );
-                activation.apply(out_rows, bias.map_or(0.0, |bias| bias[channel]));
+                epilogue.apply(out_rows, channel, start);
             }
         }
     });
@@ -267,11 +269,11 @@ pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
     let (c_out, c_in) = (geo.c_out, geo.c_in);
     let partials = map_band_chunks(tile_bands(geo, tiles, POINTS), |bands| {
         let mut sums = vec![0.0f32; POINTS * c_out * c_in];
-        let (mut inputs, mut grads, mut rows) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut inputs, mut grads, mut rows) = (Scratch::take(), Scratch::take(), Scratch::take());
         for band in bands {
             let p = band.rows.len() * tiles[1];
             let image = &x[band.image * input_len..][..input_len];
-            let inputs = resize(&mut inputs, POINTS * c_in * p);
+            let inputs = inputs.slice(POINTS * c_in * p);
             transform_inputs::<2, 4, F2x2>(
                 geo,
                 image,
@@ -281,7 +283,7 @@ pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
                 &mut rows,
             );
             let grad = &grad_out[band.image * grad_len..][..grad_len];
-            let grads = resize(&mut grads, POINTS * c_out * p);
+            let grads = grads.slice(POINTS * c_out * p);
             transform_grads(geo, grad, band.rows.clone(), tiles[1], grads);
             for point in 0..POINTS {
                 // SAFETY: `sums` holds `C_out × C_in`, `grads` `C_out × p` and `inputs`
@@ -379,13 +381,13 @@ fn transform_filters<const M: usize, const A: usize, T: Tiling<M, A>>(
     weight: &[f32],
 ) -> Vec<f32> {
     let (c_out, c_in) = (geo.c_out, geo.c_in);
-    let mut filters = vec![0.0f32; A * A * c_out * c_in];
+    let mut filters = zeros(A * A * c_out * c_in);
     let filters_ptr = SharedMut(filters.as_mut_ptr());
     weight
         .par_chunks(9 * c_in)
         .enumerate()
-        .for_each_init(Vec::new, |scratch, (o, taps)| {
-            let transformed = resize(scratch, (A * A + 9) * c_in);
+        .for_each_init(Scratch::take, |scratch, (o, taps)| {
+            let transformed = scratch.slice((A * A + 9) * c_in);
             let (transformed, by_tap) = transformed.split_at_mut(A * A * c_in);
             transform_filters_of::<M, A, T>(taps, by_tap, transformed);
             for (point, values) in transformed.chunks_exact(c_in).enumerate() {
@@ -446,14 +448,14 @@ simd_kernel! {
         tile_rows: std::ops::Range<usize>,
         tiles_w: usize,
         inputs: &mut [f32],
-        scratch: &mut Vec<f32>,
+        scratch: &mut Scratch,
     ) {
         let p = tile_rows.len() * tiles_w;
         let point_len = geo.c_in * p;
         // Padded columns the band's tiles read (M·tiles_w + 2), rounded up to whole phases.
         let phase_len = tiles_w + 1;
         let span = M * phase_len;
-        let scratch = resize(scratch, 2 * A * span + span);
+        let scratch = scratch.slice(2 * A * span + span);
         let (d, rest) = scratch.split_at_mut(A * span);
         let (t, phases) = rest.split_at_mut(A * span);
         let plane_len = geo.input[0] * geo.input[1];
@@ -517,11 +519,11 @@ simd_kernel! {
         grid: TileGrid,
         out_w: usize,
         out: &mut [f32],
-        scratch: &mut Vec<f32>,
+        scratch: &mut Scratch,
     ) {
         let TileGrid { c_out, p, tiles_w } = grid;
         let out_rows = out.len() / out_w;
-        let s = resize(scratch, M * A * tiles_w); // s[a][j][tx]
+        let s = scratch.slice(M * A * tiles_w); // s[a][j][tx]
         for band_row in 0..p / tiles_w {
             let m = |point: usize| {
                 &products[(point * c_out + channel) * p + band_row * tiles_w..][..tiles_w]
@@ -569,17 +571,28 @@ fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f
         Border::Zeros => padded_row.checked_sub(ph).filter(|&iy| iy < h),
         Border::Reflect => (padded_row < h + 2 * ph).then(|| reflect(padded_row, ph, h)),
     };
-    row.fill(0.0);
     let Some(iy) = source else {
+        row.fill(0.0);
         return;
     };
     let src = &plane[iy * w..][..w];
     let interior = (pw + w).min(row.len());
-    row[pw.min(interior)..interior].copy_from_slice(&src[..interior.saturating_sub(pw)]);
-    if geo.border == Border::Reflect {
-        let border = (0..pw).chain(pw + w..(w + 2 * pw).min(row.len()));
-        for j in border {
-            row[j] = src[reflect(j, pw, w)];
+    let start = pw.min(interior);
+    row[start..interior].copy_from_slice(&src[..interior - start]);
+    // Only the columns around the interior are cleared (or mirrored): the row is rewritten on
+    // every call, and clearing all of it first cost as much as the copy.
+    let (left, right) = (0..start, interior..row.len());
+    match geo.border {
+        Border::Zeros => {
+            row[left].fill(0.0);
+            row[right].fill(0.0);
+        }
+        Border::Reflect => {
+            let mirrored = interior..(w + 2 * pw).min(row.len());
+            for j in left.chain(mirrored.clone()) {
+                row[j] = src[reflect(j, pw, w)];
+            }
+            row[mirrored.end..].fill(0.0);
         }
     }
 }
