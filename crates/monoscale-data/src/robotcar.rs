@@ -154,7 +154,7 @@ fn interior_gbrg(raw: &[u8], width: usize, x: usize, y: usize) -> [f32; 3] {
         _ => {
             let cross = (p(-1, 0) + p(1, 0) + p(0, -1) + p(0, 1)) / 4.0;
             let diagonal = (p(-1, -1) + p(1, -1) + p(-1, 1) + p(1, 1)) / 4.0;
-            if y % 2 == 0 {
+            if y.is_multiple_of(2) {
                 [diagonal, cross, centre] // blue site
             } else {
                 [centre, cross, diagonal] // red site

@@ -91,7 +91,7 @@ pub fn fit_plane_to_depth(
     width: usize,
     intrinsics: &Intrinsics,
 ) -> Result<PlaneFit, GeomError> {
-    if depth_m.len() != weights.len() || width == 0 || depth_m.len() % width != 0 {
+    if depth_m.len() != weights.len() || width == 0 || !depth_m.len().is_multiple_of(width) {
         return Err(GeomError::Invalid(format!(
             "plane fit: {} depths, {} weights and width {width} do not describe one image",
             depth_m.len(),

@@ -210,7 +210,9 @@ fn camera_height_loss_moves_only_the_fitted_road_pixels_when_each_depth_is_free(
     let view = target();
     let (scales, t_scale, height) = train_per_pixel(Losses::CameraHeight);
     let fitted = |i: usize| {
-        view.ground[i] > 0.5 && (i / W) % PLANE_DOWNSAMPLE == 0 && (i % W) % PLANE_DOWNSAMPLE == 0
+        view.ground[i] > 0.5
+            && (i / W).is_multiple_of(PLANE_DOWNSAMPLE)
+            && (i % W).is_multiple_of(PLANE_DOWNSAMPLE)
     };
     let moved: Vec<f32> = (0..H * W)
         .filter(|&i| fitted(i))

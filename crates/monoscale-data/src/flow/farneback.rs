@@ -68,7 +68,7 @@ impl FarnebackParams {
                 self.pyr_scale
             ));
         }
-        if self.win_size < 1 || self.win_size % 2 == 0 {
+        if self.win_size < 1 || self.win_size.is_multiple_of(2) {
             return bad(format!(
                 "win_size must be odd and positive, got {}",
                 self.win_size

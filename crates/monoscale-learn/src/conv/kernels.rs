@@ -21,6 +21,8 @@ use crate::zeros::zeros;
 
 use crate::window::inside_outputs;
 
+#[cfg(target_arch = "x86_64")]
+mod direct;
 mod winograd;
 
 /// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
@@ -361,6 +363,10 @@ pub fn conv2d_forward(
     check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
     epilogue.check(geo);
+    #[cfg(target_arch = "x86_64")]
+    if direct::applies(geo) {
+        return direct::forward(geo, x, weight, epilogue);
+    }
     if winograd::applies(geo) {
         return winograd::forward(geo, x, weight, epilogue);
     }
@@ -1285,6 +1291,11 @@ mod tests {
             g(1, 16, 5, [7, 7], [3, 3], [1, 1], [2, 2]),
             // … and as the input gradient of a 16-output convolution.
             g(1, 5, 16, [8, 9], [3, 3], [1, 1], [1, 1]),
+            // 5x5 and 7x7 with 8–64 outputs: the direct kernel (with AVX-512), a partial
+            // channel block, partial and whole pixel blocks, both borders, strides 1 and 2.
+            g(1, 3, 10, [13, 40], [7, 7], [2, 2], [3, 3]),
+            reflect(g(2, 4, 8, [9, 70], [5, 5], [2, 1], [2, 2])),
+            g(1, 2, 16, [6, 35], [5, 5], [1, 1], [2, 2]),
         ]
     }
 
@@ -1298,6 +1309,24 @@ mod tests {
             .filter(|g| g.stride == [1, 1] && winograd::applies(&transposed_geometry(g)))
             .count();
         assert_eq!(transposed, 1, "an input gradient through Winograd");
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            let direct = |wide: bool| {
+                let blocking = |g: &ConvGeometry| (g.c_out > STREAMED_MAX_OUT) == wide;
+                all.iter()
+                    .filter(|g| direct::applies(g) && blocking(g))
+                    .count()
+            };
+            assert_eq!(
+                direct(true),
+                3,
+                "forward through the direct kernel's wide blocks"
+            );
+            assert!(
+                direct(false) >= 3,
+                "forward through the direct kernel's long blocks"
+            );
+        }
         assert!(all.iter().any(|g| g.streams()) && all.iter().any(|g| !g.streams()));
         assert!(
             all.iter().any(|g| g.stride != [1, 1] && !g.streams()),

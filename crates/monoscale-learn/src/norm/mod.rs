@@ -63,8 +63,9 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tenso
 /// `x`: `[B, C, H, W]` with `C` the norm's channels; returns `x`'s shape.
 pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
     let on_flex = matches!(x.device().inner().as_dispatch(), DispatchDevice::Flex(_));
-    let fits =
-        x.dims()[1] == gn.num_channels && gn.num_groups > 0 && gn.num_channels % gn.num_groups == 0;
+    let fits = x.dims()[1] == gn.num_channels
+        && gn.num_groups > 0
+        && gn.num_channels.is_multiple_of(gn.num_groups);
     let fusable = matches!(activation, Activation::Identity | Activation::Relu);
     let (Some(gamma), Some(beta)) = (&gn.gamma, &gn.beta) else {
         return conv::activate(gn.forward(x), activation);

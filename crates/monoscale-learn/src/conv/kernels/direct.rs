@@ -1,0 +1,353 @@
+//! Direct forward convolution for layers whose im2col matrix costs more to build than its
+//! product takes: few output channels per input value. im2col writes `k_h·k_w` copies of
+//! every input value for a product that does only `C_out` multiplies with each; here the
+//! band's input rows are padded and split into stride phases once, and register blocks of
+//! output channels × output pixels accumulate over all `C_in·k_h·k_w` taps, each tap one
+//! contiguous load per 16 pixels and one fused multiply-add per channel and 16 pixels.
+//!
+//! Two register blockings (`C` channels × `V` vectors of 16 pixels): 8 channels × 32 pixels for the 5x5/7x7 layers with 8–64
+//! outputs (the egomotion net's 8 → 16 and 16 → 32 stride-2 layers, the 3 → 64 stem), and
+//! 1 channel × 128 pixels for the 32 → 1 heads, one output channel at a time.
+
+use super::{
+    Band, Border, ConvGeometry, Epilogue, SharedMut, for_each_band_chunk, reflect, split_into_bands,
+};
+use crate::scratch::Scratch;
+
+/// The wide blocking: output channels and 16-pixel vectors per register
+/// block (16 AVX-512 accumulators), for layers with 8–64 output channels.
+const WIDE: [usize; 2] = [8, 2];
+
+/// The long blocking: one output channel × 128 pixels (8 accumulators along one row), for
+/// the heads' few output channels.
+const LONG: [usize; 2] = [1, 8];
+
+/// Target size of one band's padded, phase-split input rows in `f32`s (1 MiB).
+const ROWS_BUDGET: usize = 256 * 1024;
+
+/// Most output channels for which the direct kernel beats im2col + a matrix product: above
+/// this the product amortises the im2col copies. Measured one layer at a time at 192x640,
+/// batch 1, 2 cores (README "Networks").
+const MAX_OUT_CHANNELS: usize = 64;
+
+/// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking: with 3x3 and fewer
+/// the im2col copies are cheap next to the product.
+const MIN_TAPS: usize = 25;
+
+/// Most output channels that take the [`LONG`] blocking (the 32 → 1 heads).
+const MAX_LONG_CHANNELS: usize = 4;
+
+/// True for the convolutions the direct kernel computes faster than the other kernels, on
+/// CPUs with AVX-512F: large kernels (5x5 and up) with 8–64 outputs, and any kernel with at
+/// most [`MAX_LONG_CHANNELS`] outputs.
+pub(super) fn applies(geo: &ConvGeometry) -> bool {
+    let wide = geo.kernel[0] * geo.kernel[1] >= MIN_TAPS
+        && (WIDE[0]..=MAX_OUT_CHANNELS).contains(&geo.c_out);
+    std::arch::is_x86_feature_detected!("avx512f")
+        && geo.output().is_some()
+        && (wide || geo.c_out <= MAX_LONG_CHANNELS)
+}
+
+/// The forward convolution (same contract as `conv2d_forward`).
+pub(super) fn forward(
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+) -> Vec<f32> {
+    if geo.c_out <= MAX_LONG_CHANNELS {
+        forward_blocked::<{ LONG[0] }, { LONG[1] }>(geo, x, weight, epilogue)
+    } else {
+        forward_blocked::<{ WIDE[0] }, { WIDE[1] }>(geo, x, weight, epilogue)
+    }
+}
+
+/// Where a band's padded input rows lie in its buffer: `[C_in][row][phase][phase_len]`,
+/// rows counted in the padded input from `first_row`.
+#[derive(Debug, Clone, Copy)]
+struct RowLayout {
+    first_row: usize,
+    rows: usize,
+    phase_len: usize,
+    stride: usize,
+}
+
+impl RowLayout {
+    /// The padded rows output rows `rows` read, each split into `stride` phases long enough
+    /// for the last pixel block's widest tap.
+    fn of(geo: &ConvGeometry, rows: &std::ops::Range<usize>, pixels: usize) -> Self {
+        let [_, out_w] = geo.output().expect("valid geometry");
+        let [sy, sx] = geo.stride;
+        let first_row = rows.start * sy;
+        let end_row = (rows.end - 1) * sy + geo.kernel[0];
+        Self {
+            first_row,
+            rows: end_row - first_row,
+            phase_len: out_w.next_multiple_of(pixels) + (geo.kernel[1] - 1) / sx,
+            stride: sx,
+        }
+    }
+
+    fn row_len(&self) -> usize {
+        self.stride * self.phase_len
+    }
+
+    fn len(&self, c_in: usize) -> usize {
+        c_in * self.rows * self.row_len()
+    }
+
+    /// Start of padded row `row` (absolute) of channel `channel`.
+    fn row_start(&self, channel: usize, row: usize) -> usize {
+        (channel * self.rows + row - self.first_row) * self.row_len()
+    }
+}
+
+/// Output rows per band: the padded rows within [`ROWS_BUDGET`], and at least two bands per
+/// thread so the threads share the rows evenly.
+fn band_rows(geo: &ConvGeometry, pixels: usize) -> usize {
+    let [out_h, _] = geo.output().expect("valid geometry");
+    let layout = RowLayout::of(geo, &(0..1), pixels);
+    let per_input_row = geo.c_in * layout.row_len();
+    let budget_rows = (ROWS_BUDGET / per_input_row.max(1)).saturating_sub(geo.kernel[0]);
+    let by_budget = (budget_rows / geo.stride[0].max(1)).max(1);
+    let shares = 2 * rayon::current_num_threads().max(1);
+    let balanced = out_h.div_ceil(shares.div_ceil(geo.batch.max(1)));
+    by_budget.min(balanced).max(1)
+}
+
+/// [`forward`] with register blocks of `C` channels × `V` vectors of 16 pixels.
+fn forward_blocked<const C: usize, const V: usize>(
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+) -> Vec<f32> {
+    let [out_h, _] = geo.output().expect("valid geometry");
+    let packed = pack_weights(geo, weight, C);
+    let len = geo.batch * geo.output_len();
+    let mut out = Vec::with_capacity(len);
+    let out_ptr = SharedMut(out.as_mut_ptr());
+    let input_len = geo.input_len();
+    let pixels = 16 * V;
+    let bands = split_into_bands(geo.batch, out_h, band_rows(geo, pixels));
+    for_each_band_chunk(bands, |bands| {
+        let mut rows = Scratch::take();
+        for band in bands {
+            let layout = RowLayout::of(geo, &band.rows, pixels);
+            let padded = rows.slice(layout.len(geo.c_in));
+            let image = &x[band.image * input_len..][..input_len];
+            pad_rows(geo, image, layout, padded);
+            let target = BandTarget {
+                out: out_ptr,
+                epilogue,
+            };
+            accumulate_band::<C, V>(geo, band, layout, padded, &packed, target);
+        }
+    });
+    // SAFETY: the bands cover every output row of every image, and each band wrote all
+    // channels and columns of its rows (`accumulate_band`).
+    unsafe { out.set_len(len) };
+    out
+}
+
+/// Where a band's finished register blocks go: through the epilogue into the output, which
+/// is written here for the first time (no zero fill first).
+#[derive(Clone, Copy)]
+struct BandTarget<'a> {
+    out: SharedMut,
+    epilogue: &'a Epilogue<'a>,
+}
+
+/// The weight as `[block][C_in][k_h][k_w][channels]` (channels past `C_out` zero), so that
+/// each tap's `channels` weights are one contiguous load.
+fn pack_weights(geo: &ConvGeometry, weight: &[f32], channels: usize) -> Vec<f32> {
+    let taps = geo.col_rows();
+    let blocks = geo.c_out.div_ceil(channels);
+    let mut packed = vec![0.0f32; blocks * taps * channels];
+    for (o, filter) in weight.chunks_exact(taps).enumerate() {
+        let (block, lane) = (o / channels, o % channels);
+        for (tap, value) in filter.iter().enumerate() {
+            packed[(block * taps + tap) * channels + lane] = *value;
+        }
+    }
+    packed
+}
+
+/// Fills `padded` with the band's padded input rows, split into phases: padded column `j`
+/// of a row goes to phase `j % s`, index `j / s`. Past the padded image (only pixel blocks
+/// overhanging the output read there) the values are zero.
+fn pad_rows(geo: &ConvGeometry, image: &[f32], layout: RowLayout, padded: &mut [f32]) {
+    let [h, w] = geo.input;
+    let ph = geo.padding[0];
+    let mut line = vec![0.0f32; layout.row_len()];
+    for channel in 0..geo.c_in {
+        let plane = &image[channel * h * w..][..h * w];
+        for row in layout.first_row..layout.first_row + layout.rows {
+            let dst = &mut padded[layout.row_start(channel, row)..][..layout.row_len()];
+            let source = match geo.border {
+                Border::Zeros => row.checked_sub(ph).filter(|&iy| iy < h),
+                Border::Reflect => (row < h + 2 * ph).then(|| reflect(row, ph, h)),
+            };
+            let Some(iy) = source else {
+                dst.fill(0.0);
+                continue;
+            };
+            let src = &plane[iy * w..][..w];
+            if layout.stride == 1 {
+                pad_line(geo, src, dst);
+            } else {
+                pad_line(geo, src, &mut line);
+                split_into_phases(&line, layout.stride, dst);
+            }
+        }
+    }
+}
+
+/// One input row with its column padding (zeros or mirrored per `geo.border`) and zeros
+/// after, into `line`.
+fn pad_line(geo: &ConvGeometry, src: &[f32], line: &mut [f32]) {
+    let (w, pw) = (src.len(), geo.padding[1]);
+    let interior = (pw + w).min(line.len());
+    line[pw.min(interior)..interior].copy_from_slice(&src[..interior.saturating_sub(pw)]);
+    let mirrored = (w + 2 * pw).min(line.len());
+    for j in (0..pw.min(line.len())).chain(interior..mirrored) {
+        line[j] = match geo.border {
+            Border::Zeros => 0.0,
+            Border::Reflect => src[reflect(j, pw, w)],
+        };
+    }
+    line[mirrored..].fill(0.0);
+}
+
+/// `line` split into `stride` phases of `dst.len() / stride` values (phase `q` holds
+/// columns `q, q + stride, …`).
+fn split_into_phases(line: &[f32], stride: usize, dst: &mut [f32]) {
+    let phase_len = dst.len() / stride;
+    if stride == 2 {
+        let (even, odd) = dst.split_at_mut(phase_len);
+        for ((e, o), pair) in even.iter_mut().zip(odd).zip(line.chunks_exact(2)) {
+            *e = pair[0];
+            *o = pair[1];
+        }
+        return;
+    }
+    for (q, phase) in dst.chunks_exact_mut(phase_len).enumerate() {
+        for (t, value) in phase.iter_mut().enumerate() {
+            *value = line[q + t * stride];
+        }
+    }
+}
+
+/// The channel sums of one band, one register block (`C` × `16·V`) at a time, each put
+/// through the epilogue while in cache and written to the band's output rows (all channels,
+/// all columns).
+fn accumulate_band<const C: usize, const V: usize>(
+    geo: &ConvGeometry,
+    band: &Band,
+    layout: RowLayout,
+    padded: &[f32],
+    packed: &[f32],
+    target: BandTarget,
+) {
+    let [out_h, out_w] = geo.output().expect("valid geometry");
+    let (plane, taps, pixels) = (out_h * out_w, geo.col_rows(), 16 * V);
+    let offsets = tap_offsets(geo, layout);
+    // Every read stays inside `padded`: the last row's widest tap of the last pixel block.
+    let last_row = (band.rows.end - 1) * geo.stride[0] - layout.first_row;
+    let last_read = last_row * layout.row_len() + (out_w - 1) / pixels * pixels;
+    let widest = offsets.iter().max().copied().unwrap_or(0);
+    assert!(
+        last_read + widest + pixels <= padded.len(),
+        "direct conv reads past its rows"
+    );
+    let mut sums = vec![0.0f32; C * pixels];
+    for oy in band.rows.clone() {
+        let row = (oy * geo.stride[0] - layout.first_row) * layout.row_len();
+        for block in 0..geo.c_out.div_ceil(C) {
+            let weights = &packed[block * taps * C..][..taps * C];
+            for x0 in (0..out_w).step_by(pixels) {
+                // SAFETY: AVX-512F is present (`applies`), the reads stay inside `padded`
+                // (asserted above), `weights` holds `C` values per offset and `sums` `C` rows
+                // of `16·V`.
+                unsafe {
+                    avx512::block_sums::<C, V>(&padded[row + x0..], &offsets, weights, &mut sums);
+                }
+                let width = pixels.min(out_w - x0);
+                let channels = (block * C..geo.c_out).take(C);
+                for (sums, channel) in sums.chunks_exact_mut(pixels).zip(channels) {
+                    let start = (band.image * geo.c_out + channel) * plane + oy * out_w + x0;
+                    let values = &mut sums[..width];
+                    target.epilogue.apply(values, channel, start);
+                    // SAFETY: `start .. start + width` lies in the output (channel < C_out,
+                    // row < H_out, x0 + width ≤ W_out) and is written by this band only.
+                    unsafe {
+                        let dst = target.out.get().add(start);
+                        std::ptr::copy_nonoverlapping(values.as_ptr(), dst, width);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Where each tap `(c, ky, kx)` of an output pixel reads in a band's padded rows, relative
+/// to the pixel's first row and column: the same for every pixel of the band.
+fn tap_offsets(geo: &ConvGeometry, layout: RowLayout) -> Vec<usize> {
+    let [kh, kw] = geo.kernel;
+    let sx = layout.stride;
+    let mut offsets = Vec::with_capacity(geo.col_rows());
+    for channel in 0..geo.c_in {
+        for ky in 0..kh {
+            let row = (channel * layout.rows + ky) * layout.row_len();
+            offsets.extend((0..kw).map(|kx| row + (kx % sx) * layout.phase_len + kx / sx));
+        }
+    }
+    offsets
+}
+
+/// The register block in AVX-512 intrinsics: the compilers' vectorisers turn the portable
+/// loop nest into gathers across taps instead of keeping the accumulators in registers.
+mod avx512 {
+    use std::arch::x86_64::{
+        __m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps,
+        _mm512_storeu_ps,
+    };
+
+    /// `sums[o][x] = Σ_t w[t][o] · padded[offsets[t] + x]` for the `C` channels `o` and
+    /// `16·V` pixels `x` of one block.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F; `offsets[t] + 16·V ≤ padded.len()` for every `t`; `weights`
+    /// holds `C` values per offset; `sums` holds `C · 16·V` values.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn block_sums<const C: usize, const V: usize>(
+        padded: &[f32],
+        offsets: &[usize],
+        weights: &[f32],
+        sums: &mut [f32],
+    ) {
+        debug_assert!(weights.len() >= offsets.len() * C);
+        debug_assert!(sums.len() >= C * V * 16);
+        let mut acc = [[_mm512_setzero_ps(); V]; C];
+        for (tap, &offset) in offsets.iter().enumerate() {
+            debug_assert!(offset + 16 * V <= padded.len());
+            // SAFETY: in bounds by the contract.
+            let v: [__m512; V] = std::array::from_fn(|k| unsafe {
+                _mm512_loadu_ps(padded.as_ptr().add(offset + 16 * k))
+            });
+            for (o, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: in bounds by the contract.
+                let w = _mm512_set1_ps(unsafe { *weights.get_unchecked(tap * C + o) });
+                for (a, v) in acc.iter_mut().zip(v) {
+                    *a = _mm512_fmadd_ps(v, w, *a);
+                }
+            }
+        }
+        for (o, acc) in acc.into_iter().enumerate() {
+            for (k, a) in acc.into_iter().enumerate() {
+                // SAFETY: in bounds by the contract.
+                unsafe { _mm512_storeu_ps(sums.as_mut_ptr().add((o * V + k) * 16), a) };
+            }
+        }
+    }
+}
