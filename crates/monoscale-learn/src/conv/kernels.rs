@@ -1291,11 +1291,13 @@ mod tests {
             g(1, 16, 5, [7, 7], [3, 3], [1, 1], [2, 2]),
             // … and as the input gradient of a 16-output convolution.
             g(1, 5, 16, [8, 9], [3, 3], [1, 1], [1, 1]),
-            // 5x5 and 7x7 with 8–64 outputs: the direct kernel (with AVX-512), a partial
-            // channel block, partial and whole pixel blocks, both borders, strides 1 and 2.
+            // 5x5, 7x7 and 3x3 stride 2 with 8–64 outputs: the direct kernel (with AVX-512),
+            // a partial channel block, partial and whole pixel blocks, both borders, strides 1
+            // and 2.
             g(1, 3, 10, [13, 40], [7, 7], [2, 2], [3, 3]),
             reflect(g(2, 4, 8, [9, 70], [5, 5], [2, 1], [2, 2])),
             g(1, 2, 16, [6, 35], [5, 5], [1, 1], [2, 2]),
+            g(2, 5, 12, [9, 70], [3, 3], [2, 2], [1, 1]),
         ]
     }
 
@@ -1319,7 +1321,7 @@ mod tests {
             };
             assert_eq!(
                 direct(true),
-                3,
+                4,
                 "forward through the direct kernel's wide blocks"
             );
             assert!(

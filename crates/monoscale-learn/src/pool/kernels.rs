@@ -9,6 +9,7 @@
 
 use rayon::prelude::*;
 
+use crate::scratch::Scratch;
 use crate::zeros::zeros;
 
 use crate::window::inside_outputs;
@@ -101,6 +102,7 @@ pub fn max_pool_backward(geo: &PoolGeometry, indices: &[u32], grad_out: &[f32]) 
 fn pool_plane(geo: &PoolGeometry, plane: &[f32], out: &mut [f32], mut indices: Option<&mut [u32]>) {
     let [_, out_w] = geo.output().expect("valid geometry");
     let [h, w] = geo.input;
+    let mut phases = Scratch::take();
     for (oy, out_row) in out.chunks_exact_mut(out_w).enumerate() {
         out_row.fill(f32::NEG_INFINITY);
         let mut index_row = indices
@@ -127,17 +129,34 @@ fn pool_plane(geo: &PoolGeometry, plane: &[f32], out: &mut [f32], mut indices: O
                 continue;
             };
             let src = &plane[iy * w..][..w];
+            // Without indices, a stride-2 row is split into its even and odd columns once,
+            // so that every tap reads contiguously (strided reads do not vectorise).
+            let split = index_row.is_none() && geo.stride[1] == 2;
+            if split {
+                split_columns(src, phases.slice(2 * w.div_ceil(2)));
+            }
             for kx in 0..geo.kernel[1] {
                 let (first, last) = valid_columns(geo, kx);
                 if first == last {
                     continue;
                 }
                 let start = first * geo.stride[1] + kx - geo.padding[1];
-                let tap = Tap {
-                    src,
-                    start,
-                    stride: geo.stride[1],
-                    row_offset: iy * w,
+                let tap = if split {
+                    let half = w.div_ceil(2);
+                    let phase = &phases.slice(2 * half)[(start % 2) * half..][..half];
+                    Tap {
+                        src: phase,
+                        start: start / 2,
+                        stride: 1,
+                        row_offset: 0,
+                    }
+                } else {
+                    Tap {
+                        src,
+                        start,
+                        stride: geo.stride[1],
+                        row_offset: iy * w,
+                    }
                 };
                 match index_row.as_deref_mut() {
                     None => max_tap(tap, &mut out_row[first..last]),
@@ -152,6 +171,21 @@ fn pool_plane(geo: &PoolGeometry, plane: &[f32], out: &mut [f32], mut indices: O
 
 /// The output columns `[first, last)` whose input column through window column `kx` lies
 /// inside the image.
+/// `src`'s even columns, then its odd ones, into `dst` (`2·⌈len/2⌉` values; an odd length
+/// leaves the last odd slot unread).
+fn split_columns(src: &[f32], dst: &mut [f32]) {
+    let half = dst.len() / 2;
+    let (even, odd) = dst.split_at_mut(half);
+    let pairs = src.chunks_exact(2);
+    if let [last] = pairs.remainder() {
+        even[half - 1] = *last;
+    }
+    for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(pairs) {
+        *e = pair[0];
+        *o = pair[1];
+    }
+}
+
 fn valid_columns(geo: &PoolGeometry, kx: usize) -> (usize, usize) {
     let [_, out_w] = geo.output().expect("valid geometry");
     inside_outputs(out_w, geo.input[1], geo.stride[1], geo.padding[1], kx)

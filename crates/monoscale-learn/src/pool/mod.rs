@@ -66,7 +66,7 @@ fn runs_own_kernels(x: &Tensor<4>, spec: PoolSpec) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::{Device, Distribution};
+    use burn::tensor::{Device, Distribution, TensorData};
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().try_to_vec::<f32>().unwrap()
@@ -113,6 +113,39 @@ mod tests {
             });
             assert_eq!(ours.0, reference.0, "values for {shape:?} {spec:?}");
             assert_eq!(ours.1, reference.1, "gradients for {shape:?} {spec:?}");
+        }
+    }
+
+    /// Without autodiff (the forward without indices, whose stride-2 rows are split into
+    /// even and odd columns) the values equal burn's too, odd widths and a NaN included.
+    #[test]
+    fn inference_pooling_equals_burns() {
+        let device = Device::flex();
+        let spec = |kernel, stride, padding| PoolSpec {
+            kernel,
+            stride,
+            padding,
+        };
+        let cases = [
+            ([2, 3, 9, 12], spec([3, 3], [2, 2], [1, 1])),
+            ([1, 2, 8, 7], spec([3, 3], [2, 2], [1, 1])),
+            ([1, 2, 6, 8], spec([2, 2], [2, 2], [0, 0])),
+            ([2, 1, 7, 9], spec([3, 2], [1, 2], [1, 1])),
+            ([1, 1, 5, 5], spec([3, 3], [1, 1], [1, 1])),
+        ];
+        for (shape, spec) in cases {
+            let x = Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), &device);
+            let ours = values(max_pool2d(x.clone(), spec));
+            assert_eq!(ours, values(burns(x, spec)), "{shape:?} {spec:?}");
+        }
+        let mut nan = vec![0.5f32; 35];
+        nan[12] = f32::NAN; // row 1, column 5 of a 5x7 plane
+        let x = Tensor::<4>::from_data(TensorData::new(nan, [1, 1, 5, 7]), &device);
+        let out = values(max_pool2d(x, spec([3, 3], [2, 2], [1, 1])));
+        // Output columns 2 and 3 read column 5; output rows 0 and 1 read row 1.
+        let nan_at = |i: usize| [2, 3, 6, 7].contains(&i);
+        for (i, v) in out.iter().enumerate() {
+            assert_eq!(v.is_nan(), nan_at(i), "output {i}: {v}");
         }
     }
 

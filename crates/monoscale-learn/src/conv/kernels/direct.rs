@@ -5,9 +5,10 @@
 //! output channels × output pixels accumulate over all `C_in·k_h·k_w` taps, each tap one
 //! contiguous load per 16 pixels and one fused multiply-add per channel and 16 pixels.
 //!
-//! Two register blockings (`C` channels × `V` vectors of 16 pixels): 8 channels × 32 pixels for the 5x5/7x7 layers with 8–64
-//! outputs (the egomotion net's 8 → 16 and 16 → 32 stride-2 layers, the 3 → 64 stem), and
-//! 1 channel × 128 pixels for the 32 → 1 heads, one output channel at a time.
+//! Two register blockings (`C` channels × `V` vectors of 16 pixels): 8 channels × 32 pixels
+//! for the 5x5/7x7 and stride-2 layers with 8–64 outputs (the egomotion net's 8 → 16,
+//! 16 → 32 and 32 → 64 layers, the 3 → 64 stem), and 1 channel × 128 pixels for the 32 → 1
+//! heads, one output channel at a time.
 
 use super::{
     Band, Border, ConvGeometry, Epilogue, SharedMut, for_each_band_chunk, reflect, split_into_bands,
@@ -27,21 +28,23 @@ const ROWS_BUDGET: usize = 256 * 1024;
 
 /// Most output channels for which the direct kernel beats im2col + a matrix product: above
 /// this the product amortises the im2col copies. Measured one layer at a time at 192x640,
-/// batch 1, 2 cores (README "Networks").
+/// batch 1, 2 cores: 3x3 stride 2 from 32 to 64 channels 0.62 -> 0.43 ms, from 64 to 128
+/// even, 128 to 256 and up 2x slower (fewer output rows than the threads want, rows shorter
+/// than a pixel block).
 const MAX_OUT_CHANNELS: usize = 64;
 
-/// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking: with 3x3 and fewer
-/// the im2col copies are cheap next to the product.
+/// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking at stride 1: with 3x3
+/// the im2col copies are cheap next to the product (and Winograd takes the 3x3 layers).
 const MIN_TAPS: usize = 25;
 
 /// Most output channels that take the [`LONG`] blocking (the 32 → 1 heads).
 const MAX_LONG_CHANNELS: usize = 4;
 
 /// True for the convolutions the direct kernel computes faster than the other kernels, on
-/// CPUs with AVX-512F: large kernels (5x5 and up) with 8–64 outputs, and any kernel with at
-/// most [`MAX_LONG_CHANNELS`] outputs.
+/// CPUs with AVX-512F: large kernels (5x5 and up) or stride 2 with 8–64 outputs, and any
+/// kernel with at most [`MAX_LONG_CHANNELS`] outputs.
 pub(super) fn applies(geo: &ConvGeometry) -> bool {
-    let wide = geo.kernel[0] * geo.kernel[1] >= MIN_TAPS
+    let wide = (geo.kernel[0] * geo.kernel[1] >= MIN_TAPS || geo.stride == [2, 2])
         && (WIDE[0]..=MAX_OUT_CHANNELS).contains(&geo.c_out);
     std::arch::is_x86_feature_detected!("avx512f")
         && geo.output().is_some()
