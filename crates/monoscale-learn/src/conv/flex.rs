@@ -16,8 +16,8 @@ use crate::flex_values::{contiguous, f32_values, from_values};
 
 use super::ConvSpec;
 use super::kernels::{
-    Activation, ConvGeometry, Epilogue, conv2d_bias_grad, conv2d_forward, conv2d_input_grad,
-    conv2d_weight_grad,
+    Activation, ConvGeometry, Epilogue, conv2d_bias_grad, conv2d_forward, conv2d_forward_upsampled,
+    conv2d_input_grad, conv2d_weight_grad,
 };
 
 /// Backends that run [`super::conv2d`] through the banded kernels.
@@ -54,11 +54,12 @@ impl BandedConvBackend for Flex {
     }
 }
 
-/// Backends that run inference convolutions with a per-channel scale and an optional residual
-/// in the kernels' epilogue ([`super::conv2d_affine`]). Flex only: these ops have no backward
-/// step, and the callers take burn's ops on autodiff devices.
+/// Backends that run the inference-only fused convolutions: a per-channel scale and an
+/// optional residual in the kernels' epilogue ([`super::conv2d_affine`]), and the decoder's
+/// upsampling + skip read inside the kernel ([`super::conv2d_upsampled`]). Flex only: these
+/// ops have no backward step, and the callers take burn's ops on autodiff devices.
 #[backend_extension(Flex)]
-pub trait AffineConvBackend: Backend {
+pub trait InferenceConvBackend: Backend {
     /// `act(conv2d(x, weight) · scale + bias)` per output channel.
     ///
     /// # Shapes
@@ -84,9 +85,33 @@ pub trait AffineConvBackend: Backend {
         residual: FloatTensor<Self>,
         spec: ConvSpec,
     ) -> FloatTensor<Self>;
+
+    /// `act(conv2d(up2(low), weight) + bias)`, `up2` the nearest 2x upsampling.
+    ///
+    /// # Shapes
+    /// `low`: `[B, C_in, H/2, W/2]`, `weight`: `[C_out, C_in, k_h, k_w]`, `bias`: `[C_out]`;
+    /// returns the convolution of the `[B, C_in, H, W]` upsampled map.
+    fn upsampled_conv2d(
+        low: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self>;
+
+    /// `act(conv2d(up2(low) + skip, weight) + bias)`.
+    ///
+    /// # Shapes
+    /// As [`Self::upsampled_conv2d`], with `skip` `[B, C_in, H, W]`.
+    fn upsampled_skip_conv2d(
+        low: FloatTensor<Self>,
+        skip: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: ConvSpec,
+    ) -> FloatTensor<Self>;
 }
 
-impl AffineConvBackend for Flex {
+impl InferenceConvBackend for Flex {
     fn affine_conv2d(
         x: FlexTensor,
         weight: FlexTensor,
@@ -122,6 +147,49 @@ impl AffineConvBackend for Flex {
         };
         forward(&x, &weight, &spec, epilogue)
     }
+
+    fn upsampled_conv2d(
+        low: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        spec: ConvSpec,
+    ) -> FlexTensor {
+        forward_upsampled(&low, None, &weight, &bias, &spec)
+    }
+
+    fn upsampled_skip_conv2d(
+        low: FlexTensor,
+        skip: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        spec: ConvSpec,
+    ) -> FlexTensor {
+        forward_upsampled(&low, Some(&skip), &weight, &bias, &spec)
+    }
+}
+
+/// The upsampling convolution's kernel on Flex tensors (shapes checked by
+/// `conv::conv2d_upsampled`).
+fn forward_upsampled(
+    low: &FlexTensor,
+    skip: Option<&FlexTensor>,
+    weight: &FlexTensor,
+    bias: &FlexTensor,
+    spec: &ConvSpec,
+) -> FlexTensor {
+    let [batch, c_in, h, w] = low.shape().dims();
+    let geo = super::geometry([batch, c_in, 2 * h, 2 * w], weight.shape().dims(), spec);
+    let bias = f32_values(bias);
+    let skip = skip.map(f32_values);
+    let out = conv2d_forward_upsampled(
+        &geo,
+        &f32_values(low),
+        skip.as_deref(),
+        &f32_values(weight),
+        &Epilogue::new(Some(&bias), spec.activation),
+    );
+    let [out_h, out_w] = geo.output().expect("checked by conv::conv2d_upsampled");
+    from_values(out, [geo.batch, geo.c_out, out_h, out_w])
 }
 
 /// The forward kernel on Flex tensors (shapes checked by the callers in `conv`).

@@ -17,6 +17,7 @@
 use rayon::prelude::*;
 
 use crate::scratch::Scratch;
+use crate::upsample::kernels::{UpsampleShape, duplicate, duplicate_add, upsample_forward};
 use crate::zeros::zeros;
 
 use crate::window::inside_outputs;
@@ -350,6 +351,116 @@ fn exp_m1_non_positive(y: f32) -> f32 {
     two_k * p + (two_k - 1.0)
 }
 
+/// A forward convolution's input batch as the kernels read it.
+#[derive(Debug, Clone, Copy)]
+pub enum ConvInput<'a> {
+    /// `[B, C_in, H, W]` values.
+    Plain(&'a [f32]),
+    /// The nearest 2x upsampling of `low` (`[B, C_in, H/2, W/2]`) plus `skip`
+    /// (`[B, C_in, H, W]`) when given: the decoder's input, computed row by row as the
+    /// kernel reads it instead of written out first.
+    Upsampled {
+        /// The half-resolution feature map.
+        low: &'a [f32],
+        /// Added to the upsampled map.
+        skip: Option<&'a [f32]>,
+    },
+}
+
+impl<'a> ConvInput<'a> {
+    /// Image `index` of the batch.
+    fn image(self, geo: &ConvGeometry, index: usize) -> ImageRows<'a> {
+        let len = geo.input_len();
+        match self {
+            Self::Plain(x) => ImageRows::Plain(&x[index * len..][..len]),
+            Self::Upsampled { low, skip } => ImageRows::Upsampled {
+                low: &low[index * len / 4..][..len / 4],
+                skip: skip.map(|skip| &skip[index * len..][..len]),
+            },
+        }
+    }
+
+    /// Values it holds: the plain input's or the half-resolution map's (plus the skip's).
+    fn check(self, geo: &ConvGeometry) {
+        let len = geo.batch * geo.input_len();
+        match self {
+            Self::Plain(x) => check_lengths(geo, x.len(), len, "input"),
+            Self::Upsampled { low, skip } => {
+                let [h, w] = geo.input;
+                assert!(
+                    h % 2 == 0 && w % 2 == 0,
+                    "upsampled input of odd size {h}x{w}"
+                );
+                check_lengths(geo, low.len(), len / 4, "half-resolution input");
+                if let Some(skip) = skip {
+                    check_lengths(geo, skip.len(), len, "skip");
+                }
+            }
+        }
+    }
+}
+
+/// One image of a [`ConvInput`].
+#[derive(Debug, Clone, Copy)]
+enum ImageRows<'a> {
+    /// `[C_in, H, W]`.
+    Plain(&'a [f32]),
+    /// `[C_in, H/2, W/2]` upsampled, plus `[C_in, H, W]`.
+    Upsampled {
+        low: &'a [f32],
+        skip: Option<&'a [f32]>,
+    },
+}
+
+impl ImageRows<'_> {
+    /// The first `dst.len()` columns of input row `iy` of channel `channel`.
+    fn write_row(&self, geo: &ConvGeometry, channel: usize, iy: usize, dst: &mut [f32]) {
+        let [h, w] = geo.input;
+        match *self {
+            Self::Plain(image) => {
+                dst.copy_from_slice(&image[(channel * h + iy) * w..][..dst.len()]);
+            }
+            Self::Upsampled { low, skip } => {
+                // Whole rows only: the kernels' padded rows always hold the full width.
+                debug_assert_eq!(dst.len(), w, "an upsampled row is read whole");
+                let low_w = w / 2;
+                let src = &low[(channel * h / 2 + iy / 2) * low_w..][..low_w];
+                match skip {
+                    Some(skip) => duplicate_add(src, &skip[(channel * h + iy) * w..][..w], dst),
+                    None => duplicate(src, dst),
+                }
+            }
+        }
+    }
+}
+
+/// [`conv2d_forward`] of the nearest 2x upsampling of `low` plus `skip` (shapes as
+/// [`ConvInput::Upsampled`]; `geo.input` is the upsampled size): the layers that Winograd
+/// takes read the upsampled rows as they transform them, the others get the upsampled map
+/// written out first.
+pub fn conv2d_forward_upsampled(
+    geo: &ConvGeometry,
+    low: &[f32],
+    skip: Option<&[f32]>,
+    weight: &[f32],
+    epilogue: &Epilogue,
+) -> Vec<f32> {
+    let input = ConvInput::Upsampled { low, skip };
+    input.check(geo);
+    if winograd::applies(geo) {
+        check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+        epilogue.check(geo);
+        return winograd::forward(geo, input, weight, epilogue);
+    }
+    let [h, w] = geo.input;
+    let shape = UpsampleShape {
+        planes: geo.batch * geo.c_in,
+        input: [h / 2, w / 2],
+    };
+    let x = upsample_forward(shape, low, skip);
+    conv2d_forward(geo, &x, weight, epilogue)
+}
+
 /// Forward convolution: `out[n, o] = act(bias[o] + Σ_{c,ky,kx} w[o, c, ky, kx] · x[n, c, ·, ·])`.
 ///
 /// `x` is `[B, C_in, H, W]`, `weight` `[C_out, C_in, k_h, k_w]`, `bias` `[C_out]` or absent;
@@ -368,7 +479,7 @@ pub fn conv2d_forward(
         return direct::forward(geo, x, weight, epilogue);
     }
     if winograd::applies(geo) {
-        return winograd::forward(geo, x, weight, epilogue);
+        return winograd::forward(geo, ConvInput::Plain(x), weight, epilogue);
     }
     if splits_channels(geo) {
         return forward_by_channels(geo, x, weight, epilogue);

@@ -18,7 +18,9 @@ use burn::tensor::activation::{elu, relu};
 use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Tensor, TensorData};
 
-use flex::{AffineConvBackend, BandedConvBackend};
+use crate::upsample::upsample_nearest_x2;
+
+use flex::{BandedConvBackend, InferenceConvBackend};
 use kernels::ConvGeometry;
 pub use kernels::{Activation, Border};
 
@@ -100,7 +102,7 @@ pub fn conv2d_affine(
         let (x, weight) = (x.into_dispatch(), weight.into_dispatch());
         let (scale, bias) = (scale.into_dispatch(), bias.into_dispatch());
         let out = match residual {
-            Some(residual) => <Dispatch as AffineConvBackend>::affine_residual_conv2d(
+            Some(residual) => <Dispatch as InferenceConvBackend>::affine_residual_conv2d(
                 x,
                 weight,
                 scale,
@@ -108,7 +110,7 @@ pub fn conv2d_affine(
                 residual.into_dispatch(),
                 spec,
             ),
-            None => <Dispatch as AffineConvBackend>::affine_conv2d(x, weight, scale, bias, spec),
+            None => <Dispatch as InferenceConvBackend>::affine_conv2d(x, weight, scale, bias, spec),
         };
         return Tensor::from_dispatch(out);
     }
@@ -127,6 +129,84 @@ pub fn conv2d_affine(
             )
         }
     }
+}
+
+/// `activation(conv2d(pad(up2(low) [+ skip]), weight, bias))` with `up2` the nearest 2x
+/// upsampling: the decoder's upsample, skip add and convolution. On Flex without autodiff the
+/// kernel reads the upsampled rows (with the skip added) as it transforms its input, so the
+/// full-resolution map is never written out (for the layers Winograd takes; the others get it
+/// written first); elsewhere [`crate::upsample::upsample_nearest_x2`] then
+/// [`conv2d_fused`]. Same values either way (tested).
+///
+/// # Shapes
+/// `low`: `[B, C_in, H, W]`, `skip`: `[B, C_in, 2H, 2W]`, `weight`: `[C_out, C_in, k_h, k_w]`,
+/// `bias`: `[C_out]`; returns the convolution of the `[B, C_in, 2H, 2W]` map.
+pub fn conv2d_upsampled(
+    low: Tensor<4>,
+    skip: Option<Tensor<4>>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    spec: ConvSpec,
+) -> Tensor<4> {
+    if !runs_upsampled(&low, &skip, &weight, &bias, &spec) {
+        return conv2d_fused(upsample_nearest_x2(low, skip), weight, bias, spec);
+    }
+    let c_out = weight.dims()[0];
+    let bias = bias.unwrap_or_else(|| {
+        Tensor::from_data(
+            TensorData::new(vec![0.0f32; c_out], [c_out]),
+            &weight.device(),
+        )
+    });
+    let (low, weight, bias) = (
+        low.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+    );
+    let out = match skip {
+        Some(skip) => <Dispatch as InferenceConvBackend>::upsampled_skip_conv2d(
+            low,
+            skip.into_dispatch(),
+            weight,
+            bias,
+            spec,
+        ),
+        None => <Dispatch as InferenceConvBackend>::upsampled_conv2d(low, weight, bias, spec),
+    };
+    Tensor::from_dispatch(out)
+}
+
+/// True when [`conv2d_upsampled`] runs as one kernel: the banded kernels apply to the
+/// upsampled input, no tensor has autodiff, and the skip has the upsampled shape.
+fn runs_upsampled(
+    low: &Tensor<4>,
+    skip: &Option<Tensor<4>>,
+    weight: &Tensor<4>,
+    bias: &Option<Tensor<1>>,
+    spec: &ConvSpec,
+) -> bool {
+    let [b, c, h, w] = low.dims();
+    let upsampled = [b, c, 2 * h, 2 * w];
+    let skip_fits = skip
+        .as_ref()
+        .is_none_or(|s| s.dims() == upsampled && s.dtype() == DType::F32);
+    let devices = [low.device(), weight.device()]
+        .into_iter()
+        .chain(skip.as_ref().map(|s| s.device()))
+        .chain(bias.as_ref().map(|b| b.device()));
+    let on_flex = matches!(low.device().inner().as_dispatch(), DispatchDevice::Flex(_));
+    let all_f32 = low.dtype() == DType::F32
+        && weight.dtype() == DType::F32
+        && bias.as_ref().is_none_or(|b| b.dtype() == DType::F32);
+    let [c_out, w_in, _, _] = weight.dims();
+    on_flex
+        && all_f32
+        && skip_fits
+        && w_in == c
+        && bias.as_ref().is_none_or(|b| b.dims() == [c_out])
+        && spec.activation.is_fusable()
+        && geometry(upsampled, weight.dims(), spec).is_valid()
+        && devices.into_iter().all(|device| !device.is_autodiff())
 }
 
 /// True when [`conv2d_affine`] runs as one kernel: the banded kernels apply, the device has
@@ -514,6 +594,62 @@ mod tests {
         let (w, scale) = (random([2, 3, 3, 3]), channels(2, 0.5, 1.0));
         let spec = zeros([1, 1], [1, 1], Activation::Relu);
         assert!(!runs_affine(&x, &w, &scale, &scale, &None, &spec));
+    }
+
+    /// The upsampling convolution (the upsampled rows read inside the Winograd transform, or
+    /// written out for the other kernels) equals upsampling, adding the skip, then the
+    /// convolution, with and without a skip, on both borders.
+    #[test]
+    fn upsampled_path_equals_upsample_then_convolution() {
+        let device = Device::flex();
+        let spec = |border, activation| ConvSpec {
+            stride: [1, 1],
+            padding: [1, 1],
+            border,
+            activation,
+        };
+        let elu = Activation::Elu { alpha: 1.0 };
+        let cases = [
+            // 16 inputs and enough pixels: Winograd reads the upsampled rows.
+            ([2, 16, 5, 6], [6, 16, 3, 3], spec(Border::Reflect, elu)),
+            (
+                [1, 16, 4, 9],
+                [5, 16, 3, 3],
+                spec(Border::Zeros, Activation::Relu),
+            ),
+            // Too few inputs for Winograd: the upsampled map is written out first.
+            ([1, 3, 4, 5], [4, 3, 3, 3], spec(Border::Reflect, elu)),
+        ];
+        let random = |shape| Tensor::<4>::random(shape, Distribution::Default, &device);
+        for (low_shape, w_shape, spec) in cases {
+            let [b, c, h, w] = low_shape;
+            let (low, weight) = (random(low_shape), random(w_shape));
+            let bias = Tensor::<1>::random([w_shape[0]], Distribution::Default, &device);
+            let skip = random([b, c, 2 * h, 2 * w]);
+            for skip in [None, Some(skip)] {
+                let case = format!(
+                    "{low_shape:?} * {w_shape:?} {spec:?} skip {}",
+                    skip.is_some()
+                );
+                assert!(runs_upsampled(
+                    &low,
+                    &skip,
+                    &weight,
+                    &Some(bias.clone()),
+                    &spec
+                ));
+                let ours = conv2d_upsampled(
+                    low.clone(),
+                    skip.clone(),
+                    weight.clone(),
+                    Some(bias.clone()),
+                    spec,
+                );
+                let upsampled = upsample_nearest_x2(low.clone(), skip);
+                let reference = conv2d_fused(upsampled, weight.clone(), Some(bias.clone()), spec);
+                assert_close(&values(ours), &values(reference), &case);
+            }
+        }
     }
 
     #[test]

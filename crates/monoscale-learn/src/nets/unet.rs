@@ -11,7 +11,6 @@ use burn::tensor::{Device, Tensor};
 
 use super::resnet::EncoderFeatures;
 use crate::conv::{self, Activation, Border, ConvSpec};
-use crate::upsample::upsample_nearest_x2;
 
 /// The decoder's activation: ELU with PyTorch's default alpha, as in the reference decoder.
 const DECODER_ELU: Activation = Activation::Elu { alpha: 1.0 };
@@ -46,14 +45,34 @@ impl ReflectConv3x3 {
     /// # Shapes
     /// `x`: `[B, C_in, H, W]` with H, W ≥ 2; returns `[B, C_out, H, W]`.
     pub fn forward(&self, x: Tensor<4>, activation: Activation) -> Tensor<4> {
-        let spec = ConvSpec {
-            stride: [1, 1],
-            padding: [1, 1],
-            border: Border::Reflect,
-            activation,
-        };
         let bias = self.conv.bias.as_ref().map(|bias| bias.val());
-        conv::conv2d_fused(x, self.conv.weight.val(), bias, spec)
+        conv::conv2d_fused(x, self.conv.weight.val(), bias, reflect_spec(activation))
+    }
+
+    /// [`Self::forward`] of `up2(x) [+ skip]`, `up2` the nearest 2x upsampling, without
+    /// writing the upsampled map out where the kernels allow ([`conv::conv2d_upsampled`]).
+    ///
+    /// # Shapes
+    /// `x`: `[B, C_in, H, W]`, `skip`: `[B, C_in, 2H, 2W]`; returns `[B, C_out, 2H, 2W]`.
+    pub fn forward_upsampled(
+        &self,
+        x: Tensor<4>,
+        skip: Option<Tensor<4>>,
+        activation: Activation,
+    ) -> Tensor<4> {
+        let bias = self.conv.bias.as_ref().map(|bias| bias.val());
+        let weight = self.conv.weight.val();
+        conv::conv2d_upsampled(x, skip, weight, bias, reflect_spec(activation))
+    }
+}
+
+/// A 3x3 stride-1 convolution with one pixel of reflection padding and `activation`.
+fn reflect_spec(activation: Activation) -> ConvSpec {
+    ConvSpec {
+        stride: [1, 1],
+        padding: [1, 1],
+        border: Border::Reflect,
+        activation,
     }
 }
 
@@ -110,9 +129,9 @@ impl UNetDecoder {
         let mut x = f4; // [B, c4, H/32, W/32]
         for level in &self.levels {
             x = level.conv_in.forward(x, DECODER_ELU); // [B, c_out, h, w]
-            // Skips added, not concatenated, in the upsampling's pass.
-            x = upsample_nearest_x2(x, skips.next().flatten()); // [B, c_out, 2h, 2w]
-            x = level.conv_out.forward(x, DECODER_ELU); // [B, c_out, 2h, 2w]
+            // Upsampled, the skip added (not concatenated), and convolved in one op.
+            let skip = skips.next().flatten(); // [B, c_out, 2h, 2w]
+            x = level.conv_out.forward_upsampled(x, skip, DECODER_ELU); // [B, c_out, 2h, 2w]
         }
         x
     }

@@ -69,7 +69,7 @@ pub fn upsample_backward(shape: UpsampleShape, grad: &[f32]) -> Vec<f32> {
 
 simd_kernel! {
     /// `out[2j] = out[2j + 1] = x[j]`.
-    fn duplicate(x: &[f32], out: &mut [f32]) {
+    pub(crate) fn duplicate(x: &[f32], out: &mut [f32]) {
         for (pair, v) in out.chunks_exact_mut(2).zip(x) {
             pair[0] = *v;
             pair[1] = *v;
@@ -79,7 +79,7 @@ simd_kernel! {
 
 simd_kernel! {
     /// `out[2j + b] = x[j] + skip[2j + b]`.
-    fn duplicate_add(x: &[f32], skip: &[f32], out: &mut [f32]) {
+    pub(crate) fn duplicate_add(x: &[f32], skip: &[f32], out: &mut [f32]) {
         for ((pair, s), v) in out.chunks_exact_mut(2).zip(skip.chunks_exact(2)).zip(x) {
             pair[0] = *v + s[0];
             pair[1] = *v + s[1];

@@ -8,7 +8,7 @@
 //! README "Networks" has the measurements.
 
 mod flex;
-mod kernels;
+pub(crate) mod kernels;
 
 use burn::backend::{Dispatch, DispatchDevice};
 use burn::tensor::module::interpolate;

@@ -22,8 +22,8 @@ use crate::scratch::Scratch;
 use crate::zeros::zeros;
 
 use super::{
-    Band, Border, ConvGeometry, Epilogue, Mat, SharedMut, for_each_band_chunk, map_band_chunks,
-    matmul, reflect, sum_vectors,
+    Band, Border, ConvGeometry, ConvInput, Epilogue, ImageRows, Mat, SharedMut,
+    for_each_band_chunk, map_band_chunks, matmul, reflect, sum_vectors,
 };
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
@@ -133,10 +133,11 @@ impl Tiling<4, 6> for F4x4 {
     }
 }
 
-/// The forward convolution (same contract as `conv2d_forward`) through F(4x4, 3x3).
+/// The forward convolution (same contract as `conv2d_forward`, the input as `x` gives it)
+/// through F(4x4, 3x3).
 pub(super) fn forward(
     geo: &ConvGeometry,
-    x: &[f32],
+    x: ConvInput,
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
@@ -146,7 +147,7 @@ pub(super) fn forward(
 /// [`forward`] through any [`Tiling`].
 fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
     geo: &ConvGeometry,
-    x: &[f32],
+    x: ConvInput,
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
@@ -158,13 +159,12 @@ fn forward_tiled<const M: usize, const A: usize, T: Tiling<M, A>>(
     let plane = out_h * out_w;
     let mut out = zeros(geo.batch * geo.output_len());
     let out_ptr = SharedMut(out.as_mut_ptr());
-    let input_len = geo.input_len();
     for_each_band_chunk(bands, |bands| {
         let (mut inputs, mut products, mut scratch) =
             (Scratch::take(), Scratch::take(), Scratch::take());
         for band in bands {
             let p = band.rows.len() * tiles[1];
-            let image = &x[band.image * input_len..][..input_len];
+            let image = x.image(geo, band.image);
             let inputs = inputs.slice(points * geo.c_in * p);
             let rows = band.rows.clone();
             transform_inputs::<M, A, T>(geo, image, rows, tiles[1], inputs, &mut scratch);
@@ -264,7 +264,6 @@ const POINTS: usize = 16;
 pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Vec<f32> {
     let [out_h, out_w] = geo.output().expect("valid geometry");
     let tiles = [out_h.div_ceil(2), out_w.div_ceil(2)];
-    let input_len = geo.input_len();
     let grad_len = geo.output_len();
     let (c_out, c_in) = (geo.c_out, geo.c_in);
     let partials = map_band_chunks(tile_bands(geo, tiles, POINTS), |bands| {
@@ -272,7 +271,7 @@ pub(super) fn weight_grad(geo: &ConvGeometry, x: &[f32], grad_out: &[f32]) -> Ve
         let (mut inputs, mut grads, mut rows) = (Scratch::take(), Scratch::take(), Scratch::take());
         for band in bands {
             let p = band.rows.len() * tiles[1];
-            let image = &x[band.image * input_len..][..input_len];
+            let image = ConvInput::Plain(x).image(geo, band.image);
             let inputs = inputs.slice(POINTS * c_in * p);
             transform_inputs::<2, 4, F2x2>(
                 geo,
@@ -444,7 +443,7 @@ simd_kernel! {
     /// each tile's `A` columns) so the loops vectorise. `scratch` is scratch space.
     fn transform_inputs<const M: usize, const A: usize, T: InputTransform<M, A>>(
         geo: &ConvGeometry,
-        image: &[f32],
+        image: ImageRows,
         tile_rows: std::ops::Range<usize>,
         tiles_w: usize,
         inputs: &mut [f32],
@@ -458,12 +457,10 @@ simd_kernel! {
         let scratch = scratch.slice(2 * A * span + span);
         let (d, rest) = scratch.split_at_mut(A * span);
         let (t, phases) = rest.split_at_mut(A * span);
-        let plane_len = geo.input[0] * geo.input[1];
         for (band_row, ty) in tile_rows.enumerate() {
             for channel in 0..geo.c_in {
-                let plane = &image[channel * plane_len..][..plane_len];
                 for (r, row) in d.chunks_exact_mut(span).enumerate() {
-                    padded_row(geo, plane, M * ty + r, row);
+                    padded_row(geo, &image, channel, M * ty + r, row);
                 }
                 for col in 0..span {
                     let line = T::input(std::array::from_fn(|r| d[r * span + col]));
@@ -562,9 +559,16 @@ simd_kernel! {
     }
 }
 
-/// Row `padded_row` of the padded input plane (zeros or mirror per `geo.border`; zeros past
-/// the padded image, which only tiles overhanging an odd output size read).
-fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f32]) {
+/// Row `padded_row` of channel `channel`'s padded input plane (zeros or mirror per
+/// `geo.border`; zeros past the padded image, which only tiles overhanging an odd output size
+/// read).
+fn padded_row(
+    geo: &ConvGeometry,
+    image: &ImageRows,
+    channel: usize,
+    padded_row: usize,
+    row: &mut [f32],
+) {
     let [h, w] = geo.input;
     let [ph, pw] = geo.padding;
     let source = match geo.border {
@@ -575,12 +579,12 @@ fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f
         row.fill(0.0);
         return;
     };
-    let src = &plane[iy * w..][..w];
     let interior = (pw + w).min(row.len());
     let start = pw.min(interior);
-    row[start..interior].copy_from_slice(&src[..interior - start]);
-    // Only the columns around the interior are cleared (or mirrored): the row is rewritten on
-    // every call, and clearing all of it first cost as much as the copy.
+    image.write_row(geo, channel, iy, &mut row[start..interior]);
+    // Only the columns around the interior are cleared (or mirrored from the interior just
+    // written): the row is rewritten on every call, and clearing all of it first cost as much
+    // as the copy.
     let (left, right) = (0..start, interior..row.len());
     match geo.border {
         Border::Zeros => {
@@ -588,9 +592,10 @@ fn padded_row(geo: &ConvGeometry, plane: &[f32], padded_row: usize, row: &mut [f
             row[right].fill(0.0);
         }
         Border::Reflect => {
+            debug_assert_eq!(interior, pw + w, "a reflected row holds its whole interior");
             let mirrored = interior..(w + 2 * pw).min(row.len());
             for j in left.chain(mirrored.clone()) {
-                row[j] = src[reflect(j, pw, w)];
+                row[j] = row[pw + reflect(j, pw, w)];
             }
             row[mirrored.end..].fill(0.0);
         }
