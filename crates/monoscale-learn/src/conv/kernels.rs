@@ -81,20 +81,23 @@ pub enum Activation {
         /// Saturation value for large negative inputs.
         alpha: f32,
     },
+    /// `1 / (1 + exp(−y))`: the depth and plane heads.
+    Sigmoid,
 }
 
 impl Activation {
     /// True when the kernels can apply it (and differentiate it from its output).
     pub fn is_fusable(self) -> bool {
         match self {
-            Self::Identity | Self::Relu => true,
+            Self::Identity | Self::Relu | Self::Sigmoid => true,
             Self::Elu { alpha } => alpha.is_finite() && alpha > 0.0,
         }
     }
 
     /// Turns the gradient with respect to the activated output `y` into the gradient with
     /// respect to the convolution's output, using only `y`: ReLU passes where `y > 0`; ELU's
-    /// derivative is 1 for `y > 0` and `alpha·exp(x) = y + alpha` elsewhere.
+    /// derivative is 1 for `y > 0` and `alpha·exp(x) = y + alpha` elsewhere; the sigmoid's is
+    /// `y·(1 − y)`.
     pub fn backward_in_place(self, activated: &[f32], grad: &mut [f32]) {
         activation_backward(self, activated, grad);
     }
@@ -112,6 +115,10 @@ simd_kernel! {
             Activation::Elu { alpha } => grad.iter_mut().zip(activated).for_each(|(g, &y)| {
                 *g = if y <= 0.0 { *g * (y + alpha) } else { *g };
             }),
+            Activation::Sigmoid => grad
+                .iter_mut()
+                .zip(activated)
+                .for_each(|(g, &y)| *g *= y * (1.0 - y)),
         }
     }
 }
@@ -194,8 +201,18 @@ simd_kernel! {
                     alpha * exp_m1_non_positive(y)
                 }
             }),
+            Activation::Sigmoid => map_affine(values, scale, offset, residual, sigmoid),
         }
     }
+}
+
+/// `1 / (1 + exp(−y))` through [`exp_m1_non_positive`] of `−|y|` (no overflow at either
+/// end; a NaN stays NaN).
+#[inline(always)]
+fn sigmoid(y: f32) -> f32 {
+    let t = exp_m1_non_positive(-y.abs()) + 1.0; // exp(−|y|) in (0, 1]
+    let positive = 1.0 / (1.0 + t);
+    if y >= 0.0 { positive } else { t * positive }
 }
 
 /// `v ← f(v · scale + offset [+ residual])`, inlined into [`apply_epilogue`]'s
@@ -1699,7 +1716,12 @@ mod tests {
         let mut x = vec![0.5f32; geo.batch * geo.input_len()];
         x[0] = f32::NAN;
         let w = vec![0.1f32; geo.c_out * geo.col_rows()];
-        for activation in [Activation::Relu, Activation::Elu { alpha: 1.0 }] {
+        let activations = [
+            Activation::Relu,
+            Activation::Elu { alpha: 1.0 },
+            Activation::Sigmoid,
+        ];
+        for activation in activations {
             let out = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, activation));
             assert!(out[0].is_nan(), "{activation:?} hid a NaN");
         }
@@ -1733,6 +1755,7 @@ mod tests {
             (Activation::Elu { alpha: 0.7 }, |v: f32| {
                 if v > 0.0 { v } else { 0.7 * (v.exp() - 1.0) }
             }),
+            (Activation::Sigmoid, |v: f32| 1.0 / (1.0 + (-v).exp())),
         ] {
             let fused = conv2d_forward(&geo, &x, &w, &Epilogue::new(None, activation));
             for (a, p) in fused.iter().zip(&plain) {

@@ -14,7 +14,7 @@ mod kernels;
 use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
-use burn::tensor::activation::{elu, relu};
+use burn::tensor::activation::{elu, relu, sigmoid};
 use burn::tensor::ops::{ConvOptions, PadMode};
 use burn::tensor::{DType, Tensor, TensorData};
 
@@ -335,6 +335,7 @@ pub fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
         Activation::Identity => x,
         Activation::Relu => relu(x),
         Activation::Elu { alpha } => elu(x, f64::from(alpha)),
+        Activation::Sigmoid => sigmoid(x),
     }
 }
 
@@ -432,6 +433,16 @@ mod tests {
                 },
                 true,
             ),
+            // The heads: one output channel, reflected border, fused sigmoid.
+            (
+                [1, 8, 6, 40],
+                [1, 8, 3, 3],
+                ConvSpec {
+                    activation: Activation::Sigmoid,
+                    ..elu_spec
+                },
+                true,
+            ),
             (
                 [1, 3, 7, 6],
                 [5, 3, 3, 3],
@@ -463,6 +474,7 @@ mod tests {
                 Activation::Identity => reference,
                 Activation::Relu => relu(reference),
                 Activation::Elu { alpha } => elu(reference, f64::from(alpha)),
+                Activation::Sigmoid => burn::tensor::activation::sigmoid(reference),
             };
             let probe = Tensor::<4>::random(reference.dims(), Distribution::Default, &device);
             let case = format!("{x_shape:?} * {w_shape:?} {spec:?}");

@@ -4,7 +4,6 @@
 
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
@@ -75,7 +74,7 @@ pub struct DepthOutput {
 pub struct DepthDecoder {
     /// The shared U-Net body.
     pub body: UNetDecoder,
-    /// 3x3 conv to one channel at full resolution (sigmoid follows).
+    /// 3x3 conv to one channel at full resolution (its sigmoid fused).
     pub head: ReflectConv3x3,
     /// Smallest output depth, metres.
     pub min_depth_m: f64,
@@ -88,7 +87,7 @@ impl DepthDecoder {
     /// `features`: the encoder's maps of a `[B, 3, H, W]` image; returns `[B, 1, H, W]` maps.
     pub fn forward(&self, features: EncoderFeatures) -> DepthOutput {
         let x = self.body.forward(features); // [B, 32, H, W]
-        let s = sigmoid(self.head.forward(x, Activation::Identity)); // [B, 1, H, W] in (0, 1)
+        let s = self.head.forward(x, Activation::Sigmoid); // [B, 1, H, W] in (0, 1)
         let min_disp = 1.0 / self.max_depth_m;
         let max_disp = 1.0 / self.min_depth_m;
         let disparity = s.mul_scalar(max_disp - min_disp).add_scalar(min_disp); // [B, 1, H, W]

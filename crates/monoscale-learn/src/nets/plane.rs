@@ -3,7 +3,6 @@
 
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
@@ -44,7 +43,7 @@ impl PlaneDecoderConfig {
 pub struct PlaneDecoder {
     /// The shared U-Net body.
     pub body: UNetDecoder,
-    /// 3x3 conv to the mask at full resolution (sigmoid follows).
+    /// 3x3 conv to the mask at full resolution (its sigmoid fused).
     pub head: ReflectConv3x3,
 }
 
@@ -53,7 +52,7 @@ impl PlaneDecoder {
     /// `features`: the encoder's maps of a `[B, 3, H, W]` image; returns `[B, 1, H, W]` in (0, 1).
     pub fn forward(&self, features: EncoderFeatures) -> Tensor<4> {
         let x = self.body.forward(features); // [B, 32, H, W]
-        sigmoid(self.head.forward(x, Activation::Identity)) // [B, 1, H, W]
+        self.head.forward(x, Activation::Sigmoid) // [B, 1, H, W]
     }
 }
 
