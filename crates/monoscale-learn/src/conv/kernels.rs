@@ -26,7 +26,13 @@ use crate::window::inside_outputs;
 mod direct;
 mod winograd;
 
-/// Target size of one band's im2col buffer in `f32`s (256 KiB): a fraction of a current x86
+/// Largest im2col matrix of one forward band in `f32`s (4 MiB; [`ConvGeometry::forward_bands`]).
+/// Measured one layer at a time on the nets' im2col layers at 192x640 (2 cores, AVX-512,
+/// alternating with the 256 KiB bands of the backward kernels, min of 25): 1.06–1.26x faster
+/// on every layer; 1 MiB mixed (0.72–1.19x).
+const FORWARD_BAND_BUDGET: usize = 1024 * 1024;
+
+/// Target size of one band's im2col buffer in `f32`s (256 KiB) for the backward kernels: a fraction of a current x86
 /// core's L2 cache, leaving room for the panels `gemm` packs. Measured on the nets at 192x640
 /// (2 cores, AVX-512): 128 KiB–1 MiB within 5 % of each other for training; 2 MiB and more
 /// 20–40 % slower for inference.
@@ -279,6 +285,22 @@ impl ConvGeometry {
         self.c_out * h * w
     }
 
+    /// The forward kernel's bands: each image's rows shared out evenly among
+    /// `⌈threads / batch⌉` threads, a share cut further only where its im2col matrix would
+    /// pass [`FORWARD_BAND_BUDGET`]. One band per thread packs the weight once per thread
+    /// instead of once per small band (`gemm` re-packs it on every call), and equal shares
+    /// keep both threads busy to the end.
+    fn forward_bands(&self) -> Vec<Band> {
+        let [out_h, out_w] = self.output().unwrap_or([0, 0]);
+        let by_budget = (FORWARD_BAND_BUDGET / (self.col_rows() * out_w).max(1)).max(1);
+        let shares = rayon::current_num_threads()
+            .div_ceil(self.batch.max(1))
+            .clamp(1, out_h.max(1));
+        let per_share = out_h.div_ceil(shares);
+        let rows = per_share.div_ceil(per_share.div_ceil(by_budget));
+        split_into_bands(self.batch, out_h, rows)
+    }
+
     /// Output rows per band: as many as fit [`BAND_BUDGET`], and at least `min_rows`.
     fn band_rows(&self, min_rows: usize) -> usize {
         let [out_h, out_w] = self.output().unwrap_or([1, 1]);
@@ -506,7 +528,7 @@ pub fn conv2d_forward(
     let mut out = zeros(geo.batch * geo.output_len());
     let out_ptr = SharedMut(out.as_mut_ptr());
     let k = geo.col_rows();
-    for_each_band_chunk(geo.bands(1), |bands| {
+    for_each_band_chunk(geo.forward_bands(), |bands| {
         let mut col = Scratch::take();
         for band in bands {
             let n = band.rows.len() * out_w;
@@ -556,15 +578,20 @@ const WHOLE_IMAGE_BUDGET: usize = 1024 * 1024;
 const MIN_BAND_COLUMNS: usize = 32;
 
 /// True when the forward splits output channels over the threads instead of output rows:
-/// the deep layers at the lowest resolutions (the 256/512-channel layers at 6x20 for a
-/// 192x640 input), whose bands (by [`BAND_BUDGET`]) would multiply the weight by fewer than
-/// [`MIN_BAND_COLUMNS`] columns, and whose whole im2col matrix is small. Measured one layer
-/// at a time (min of 40, three alternating runs, 2 cores): 1.3–1.6x faster at 6x20; 0.7–0.9x
-/// at 12x40 and 24x80 (40–80 columns per band), which stay banded.
+/// layers with so few output rows that their forward bands
+/// ([`ConvGeometry::forward_bands`]) would multiply the weight by fewer than
+/// [`MIN_BAND_COLUMNS`] columns (the egomotion net's last layers, 3x10 and 2x5 for a 192x640
+/// input), and whose whole im2col matrix is small. With bands of 256 KiB the 6x20 layers
+/// split 1.3–1.6x faster; with one band per thread they stay banded (1.06–1.25x faster
+/// again).
 fn splits_channels(geo: &ConvGeometry) -> bool {
     let [_, out_w] = geo.output().unwrap_or([0, 0]);
     let whole = geo.col_rows() * geo.output_len() / geo.c_out.max(1);
-    !geo.streams() && geo.band_rows(1) * out_w < MIN_BAND_COLUMNS && whole <= WHOLE_IMAGE_BUDGET
+    let band_rows = geo
+        .forward_bands()
+        .first()
+        .map_or(0, |band| band.rows.len());
+    !geo.streams() && band_rows * out_w < MIN_BAND_COLUMNS && whole <= WHOLE_IMAGE_BUDGET
 }
 
 /// [`conv2d_forward`] for [`splits_channels`] layers: per image, the whole im2col matrix
