@@ -285,17 +285,17 @@ impl ConvGeometry {
         self.c_out * h * w
     }
 
-    /// The forward kernel's bands: each image's rows shared out evenly among
-    /// `⌈threads / batch⌉` threads, a share cut further only where its im2col matrix would
-    /// pass [`FORWARD_BAND_BUDGET`]. One band per thread packs the weight once per thread
-    /// instead of once per small band (`gemm` re-packs it on every call), and equal shares
-    /// keep both threads busy to the end.
+    /// The forward kernel's bands: each image's rows cut into `threads / gcd(batch,
+    /// threads)` equal shares, so that the batch's shares split evenly over the threads (one
+    /// image per thread for batch 2 on 2 threads; halves for batches 1 and 3), a share cut
+    /// further only where its im2col matrix would pass [`FORWARD_BAND_BUDGET`]. Few large
+    /// bands pack the weight once per band instead of once per small band (`gemm` re-packs it
+    /// on every call), and equal shares keep every thread busy to the end.
     fn forward_bands(&self) -> Vec<Band> {
         let [out_h, out_w] = self.output().unwrap_or([0, 0]);
         let by_budget = (FORWARD_BAND_BUDGET / (self.col_rows() * out_w).max(1)).max(1);
-        let shares = rayon::current_num_threads()
-            .div_ceil(self.batch.max(1))
-            .clamp(1, out_h.max(1));
+        let threads = rayon::current_num_threads().max(1);
+        let shares = (threads / gcd(self.batch.max(1), threads)).clamp(1, out_h.max(1));
         let per_share = out_h.div_ceil(shares);
         let rows = per_share.div_ceil(per_share.div_ceil(by_budget));
         split_into_bands(self.batch, out_h, rows)
@@ -341,6 +341,11 @@ impl ConvGeometry {
 
 /// Bands of `rows_per_band` rows (the last one shorter) covering `rows` rows of each of `batch`
 /// images.
+/// Greatest common divisor (`gcd(a, 0) = a`).
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
 fn split_into_bands(batch: usize, rows: usize, rows_per_band: usize) -> Vec<Band> {
     let rows_per_band = rows_per_band.max(1);
     (0..batch)
