@@ -1187,6 +1187,39 @@ fn reflect_column(geo: &ConvGeometry, ox: usize, kx: usize) -> usize {
     reflect(ox * geo.stride[1] + kx, geo.padding[1], geo.input[1])
 }
 
+/// The input row that row `padded_row` of the padded input holds: `None` for a zero padding
+/// row and past the padded image (which only blocks overhanging the output read).
+fn padded_source_row(geo: &ConvGeometry, padded_row: usize) -> Option<usize> {
+    let (h, ph) = (geo.input[0], geo.padding[0]);
+    match geo.border {
+        Border::Zeros => padded_row.checked_sub(ph).filter(|&iy| iy < h),
+        Border::Reflect => (padded_row < h + 2 * ph).then(|| reflect(padded_row, ph, h)),
+    }
+}
+
+/// Fills the padding columns of a padded row whose interior (columns `p_w .. p_w + W`, as
+/// far as the row reaches) is written: zeros, or the interior mirrored per `geo.border`;
+/// zeros past the padded width.
+fn fill_border_columns(geo: &ConvGeometry, row: &mut [f32]) {
+    let (w, pw) = (geo.input[1], geo.padding[1]);
+    let interior = (pw + w).min(row.len());
+    let start = pw.min(interior);
+    match geo.border {
+        Border::Zeros => {
+            row[..start].fill(0.0);
+            row[interior..].fill(0.0);
+        }
+        Border::Reflect => {
+            debug_assert_eq!(interior, pw + w, "a reflected row holds its whole interior");
+            let mirrored = interior..(w + 2 * pw).min(row.len());
+            for j in (0..start).chain(mirrored.clone()) {
+                row[j] = row[pw + reflect(j, pw, w)];
+            }
+            row[mirrored.end..].fill(0.0);
+        }
+    }
+}
+
 /// Index into a side of `len` of position `padded` in the reflection-padded side (`pad` extra
 /// on each end, `pad < len`): −1 → 1, len → len − 2.
 fn reflect(padded: usize, pad: usize, len: usize) -> usize {

@@ -80,23 +80,30 @@ mod tests {
     }
 
     /// Values and input gradients equal burn's max pooling on Flex (through autodiff) for the
-    /// ResNet stem's pooling (3x3, stride 2, padding 1) on odd and even sides, a
-    /// non-overlapping window and an uneven one, with batch and channels.
-    #[test]
-    fn own_kernels_equal_burns_max_pool_in_values_and_gradients() {
-        let device = Device::flex().autodiff();
-        let spec = |kernel, stride, padding| PoolSpec {
+    fn spec(kernel: [usize; 2], stride: [usize; 2], padding: [usize; 2]) -> PoolSpec {
+        PoolSpec {
             kernel,
             stride,
             padding,
-        };
-        let cases = [
+        }
+    }
+
+    /// The ResNet stem's pooling (3x3, stride 2, padding 1) on odd and even sides, a
+    /// non-overlapping window and an uneven one, with batch and channels.
+    fn cases() -> [([usize; 4], PoolSpec); 4] {
+        [
             ([2, 3, 9, 12], spec([3, 3], [2, 2], [1, 1])),
             ([1, 2, 8, 7], spec([3, 3], [2, 2], [1, 1])),
             ([1, 2, 6, 8], spec([2, 2], [2, 2], [0, 0])),
             ([2, 1, 7, 9], spec([3, 2], [1, 2], [1, 1])),
-        ];
-        for (shape, spec) in cases {
+        ]
+    }
+
+    /// [`cases`] through autodiff: the values and the gradients equal burn's.
+    #[test]
+    fn own_kernels_equal_burns_max_pool_in_values_and_gradients() {
+        let device = Device::flex().autodiff();
+        for (shape, spec) in cases() {
             assert!(runs_own_kernels(&Tensor::<4>::zeros(shape, &device), spec));
             // Random values (no ties, so the gradient's route is unambiguous).
             let x = Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), &device);
@@ -121,19 +128,8 @@ mod tests {
     #[test]
     fn inference_pooling_equals_burns() {
         let device = Device::flex();
-        let spec = |kernel, stride, padding| PoolSpec {
-            kernel,
-            stride,
-            padding,
-        };
-        let cases = [
-            ([2, 3, 9, 12], spec([3, 3], [2, 2], [1, 1])),
-            ([1, 2, 8, 7], spec([3, 3], [2, 2], [1, 1])),
-            ([1, 2, 6, 8], spec([2, 2], [2, 2], [0, 0])),
-            ([2, 1, 7, 9], spec([3, 2], [1, 2], [1, 1])),
-            ([1, 1, 5, 5], spec([3, 3], [1, 1], [1, 1])),
-        ];
-        for (shape, spec) in cases {
+        let overlapping = spec([3, 3], [1, 1], [1, 1]);
+        for (shape, spec) in cases().into_iter().chain([([1, 1, 5, 5], overlapping)]) {
             let x = Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), &device);
             let ours = values(max_pool2d(x.clone(), spec));
             assert_eq!(ours, values(burns(x, spec)), "{shape:?} {spec:?}");

@@ -11,7 +11,8 @@
 //! heads, one output channel at a time.
 
 use super::{
-    Band, Border, ConvGeometry, Epilogue, SharedMut, for_each_band_chunk, reflect, split_into_bands,
+    Band, ConvGeometry, Epilogue, SharedMut, fill_border_columns, for_each_band_chunk,
+    padded_source_row, split_into_bands,
 };
 use crate::scratch::Scratch;
 
@@ -181,17 +182,12 @@ fn pack_weights(geo: &ConvGeometry, weight: &[f32], channels: usize) -> Vec<f32>
 /// overhanging the output read there) the values are zero.
 fn pad_rows(geo: &ConvGeometry, image: &[f32], layout: RowLayout, padded: &mut [f32]) {
     let [h, w] = geo.input;
-    let ph = geo.padding[0];
     let mut line = vec![0.0f32; layout.row_len()];
     for channel in 0..geo.c_in {
         let plane = &image[channel * h * w..][..h * w];
         for row in layout.first_row..layout.first_row + layout.rows {
             let dst = &mut padded[layout.row_start(channel, row)..][..layout.row_len()];
-            let source = match geo.border {
-                Border::Zeros => row.checked_sub(ph).filter(|&iy| iy < h),
-                Border::Reflect => (row < h + 2 * ph).then(|| reflect(row, ph, h)),
-            };
-            let Some(iy) = source else {
+            let Some(iy) = padded_source_row(geo, row) else {
                 dst.fill(0.0);
                 continue;
             };
@@ -209,17 +205,11 @@ fn pad_rows(geo: &ConvGeometry, image: &[f32], layout: RowLayout, padded: &mut [
 /// One input row with its column padding (zeros or mirrored per `geo.border`) and zeros
 /// after, into `line`.
 fn pad_line(geo: &ConvGeometry, src: &[f32], line: &mut [f32]) {
-    let (w, pw) = (src.len(), geo.padding[1]);
-    let interior = (pw + w).min(line.len());
-    line[pw.min(interior)..interior].copy_from_slice(&src[..interior.saturating_sub(pw)]);
-    let mirrored = (w + 2 * pw).min(line.len());
-    for j in (0..pw.min(line.len())).chain(interior..mirrored) {
-        line[j] = match geo.border {
-            Border::Zeros => 0.0,
-            Border::Reflect => src[reflect(j, pw, w)],
-        };
-    }
-    line[mirrored..].fill(0.0);
+    let pw = geo.padding[1];
+    let interior = (pw + src.len()).min(line.len());
+    let start = pw.min(interior);
+    line[start..interior].copy_from_slice(&src[..interior - start]);
+    fill_border_columns(geo, line);
 }
 
 /// `line` split into `stride` phases of `dst.len() / stride` values (phase `q` holds

@@ -22,8 +22,8 @@ use crate::scratch::Scratch;
 use crate::zeros::zeros;
 
 use super::{
-    Band, Border, ConvGeometry, ConvInput, Epilogue, ImageRows, Mat, SharedMut,
-    for_each_band_chunk, map_band_chunks, matmul, reflect, sum_vectors,
+    Band, ConvGeometry, ConvInput, Epilogue, ImageRows, Mat, SharedMut, fill_border_columns,
+    for_each_band_chunk, map_band_chunks, matmul, padded_source_row, sum_vectors,
 };
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
@@ -561,7 +561,8 @@ simd_kernel! {
 
 /// Row `padded_row` of channel `channel`'s padded input plane (zeros or mirror per
 /// `geo.border`; zeros past the padded image, which only tiles overhanging an odd output size
-/// read).
+/// read). Only the columns around the interior are cleared or mirrored: the row is rewritten
+/// on every call, and clearing all of it first cost as much as the copy.
 fn padded_row(
     geo: &ConvGeometry,
     image: &ImageRows,
@@ -569,35 +570,13 @@ fn padded_row(
     padded_row: usize,
     row: &mut [f32],
 ) {
-    let [h, w] = geo.input;
-    let [ph, pw] = geo.padding;
-    let source = match geo.border {
-        Border::Zeros => padded_row.checked_sub(ph).filter(|&iy| iy < h),
-        Border::Reflect => (padded_row < h + 2 * ph).then(|| reflect(padded_row, ph, h)),
-    };
-    let Some(iy) = source else {
+    let Some(iy) = padded_source_row(geo, padded_row) else {
         row.fill(0.0);
         return;
     };
+    let (w, pw) = (geo.input[1], geo.padding[1]);
     let interior = (pw + w).min(row.len());
     let start = pw.min(interior);
     image.write_row(geo, channel, iy, &mut row[start..interior]);
-    // Only the columns around the interior are cleared (or mirrored from the interior just
-    // written): the row is rewritten on every call, and clearing all of it first cost as much
-    // as the copy.
-    let (left, right) = (0..start, interior..row.len());
-    match geo.border {
-        Border::Zeros => {
-            row[left].fill(0.0);
-            row[right].fill(0.0);
-        }
-        Border::Reflect => {
-            debug_assert_eq!(interior, pw + w, "a reflected row holds its whole interior");
-            let mirrored = interior..(w + 2 * pw).min(row.len());
-            for j in left.chain(mirrored.clone()) {
-                row[j] = row[pw + reflect(j, pw, w)];
-            }
-            row[mirrored.end..].fill(0.0);
-        }
-    }
+    fill_border_columns(geo, row);
 }
