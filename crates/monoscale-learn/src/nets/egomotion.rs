@@ -11,7 +11,7 @@ use burn::nn::{GroupNorm, GroupNormConfig, PaddingConfig2d};
 use burn::tensor::{Device, Tensor};
 
 use super::NetError;
-use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
+use super::input::{check_shape, check_width_multiplier, scaled_width, stack_egomotion_input};
 use crate::conv::{self, Activation};
 use crate::norm;
 
@@ -184,10 +184,7 @@ impl EgomotionNet {
                 });
             }
         }
-        let x = Tensor::cat(
-            vec![normalize_image(target), normalize_image(source), flow],
-            1,
-        ); // [B, 8, H, W]
+        let x = stack_egomotion_input(target, source, flow); // [B, 8, H, W]
         let x = self.blocks.iter().fold(x, |x, block| block.forward(x)); // [B, C, H/128, W/128]
         let x = conv::forward(&self.pose, x, Activation::Identity); // [B, 6, h, w]
         let pose = x.mean_dim(3).mean_dim(2); // [B, 6, 1, 1]
