@@ -18,5 +18,7 @@ pub mod upsample;
 
 mod flex_values;
 mod scratch;
+#[cfg(test)]
+mod test_support;
 mod window;
 mod zeros;

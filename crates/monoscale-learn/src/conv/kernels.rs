@@ -490,10 +490,8 @@ pub fn conv2d_forward_upsampled(
     epilogue: &Epilogue,
 ) -> Vec<f32> {
     let input = ConvInput::Upsampled { low, skip };
-    input.check(geo);
+    check_operands(geo, input, weight, epilogue);
     if winograd::applies(geo) {
-        check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
-        epilogue.check(geo);
         return winograd::forward(geo, input, weight, epilogue);
     }
     let [h, w] = geo.input;
@@ -505,9 +503,18 @@ pub fn conv2d_forward_upsampled(
     conv2d_forward(geo, &x, weight, epilogue)
 }
 
-/// Forward convolution: `out[n, o] = act(bias[o] + Σ_{c,ky,kx} w[o, c, ky, kx] · x[n, c, ·, ·])`.
+/// Panics (naming the operand) unless the input, weight and epilogue slices have the sizes
+/// `geo` gives them.
+fn check_operands(geo: &ConvGeometry, input: ConvInput, weight: &[f32], epilogue: &Epilogue) {
+    input.check(geo);
+    check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
+    epilogue.check(geo);
+}
+
+/// Forward convolution: `out[n, o] = epilogue(Σ_{c,ky,kx} w[o, c, ky, kx] · x[n, c, ·, ·])`
+/// ([`Epilogue`]: scale, bias, residual, activation).
 ///
-/// `x` is `[B, C_in, H, W]`, `weight` `[C_out, C_in, k_h, k_w]`, `bias` `[C_out]` or absent;
+/// `x` is `[B, C_in, H, W]`, `weight` `[C_out, C_in, k_h, k_w]`;
 /// returns `[B, C_out, H_out, W_out]`. The geometry must be valid and the slices sized to it.
 pub fn conv2d_forward(
     geo: &ConvGeometry,
@@ -515,9 +522,7 @@ pub fn conv2d_forward(
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
-    check_lengths(geo, x.len(), geo.input_len() * geo.batch, "input");
-    check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
-    epilogue.check(geo);
+    check_operands(geo, ConvInput::Plain(x), weight, epilogue);
     #[cfg(target_arch = "x86_64")]
     if direct::applies(geo) {
         return direct::forward(geo, x, weight, epilogue);

@@ -51,13 +51,7 @@ pub fn conv2d_fused(
     spec: ConvSpec,
 ) -> Tensor<4> {
     if runs_banded(&x, &weight, &bias, &spec) {
-        let c_out = weight.dims()[0];
-        let bias = bias.unwrap_or_else(|| {
-            Tensor::from_data(
-                TensorData::new(vec![0.0f32; c_out], [c_out]),
-                &weight.device(),
-            )
-        });
+        let bias = bias.unwrap_or_else(|| zero_bias(&weight));
         let out = <Dispatch as BandedConvBackend>::banded_conv2d(
             x.into_dispatch(),
             weight.into_dispatch(),
@@ -151,13 +145,7 @@ pub fn conv2d_upsampled(
     if !runs_upsampled(&low, &skip, &weight, &bias, &spec) {
         return conv2d_fused(upsample_nearest_x2(low, skip), weight, bias, spec);
     }
-    let c_out = weight.dims()[0];
-    let bias = bias.unwrap_or_else(|| {
-        Tensor::from_data(
-            TensorData::new(vec![0.0f32; c_out], [c_out]),
-            &weight.device(),
-        )
-    });
+    let bias = bias.unwrap_or_else(|| zero_bias(&weight));
     let (low, weight, bias) = (
         low.into_dispatch(),
         weight.into_dispatch(),
@@ -329,6 +317,16 @@ fn module_spec(conv: &Conv2d, activation: Activation) -> Option<ConvSpec> {
     })
 }
 
+/// Zeros `[C_out]` on `weight`'s device: the bias the kernels' ops take for a convolution
+/// without one.
+fn zero_bias(weight: &Tensor<4>) -> Tensor<1> {
+    let c_out = weight.dims()[0];
+    Tensor::from_data(
+        TensorData::new(vec![0.0f32; c_out], [c_out]),
+        &weight.device(),
+    )
+}
+
 /// `activation(x)` with burn's element-wise ops (the unfused path).
 pub fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
     match activation {
@@ -383,23 +381,10 @@ fn runs_banded(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::{assert_close, values};
     use burn::nn::conv::Conv2dConfig;
     use burn::tensor::activation::{elu, relu};
     use burn::tensor::{Device, Distribution};
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data().try_to_vec::<f32>().unwrap()
-    }
-
-    fn assert_close(ours: &[f32], burns: &[f32], what: &str) {
-        assert_eq!(ours.len(), burns.len(), "{what}");
-        for (i, (a, b)) in ours.iter().zip(burns).enumerate() {
-            assert!(
-                (a - b).abs() <= 1e-4 * b.abs().max(1.0),
-                "{what}[{i}]: {a} vs {b}"
-            );
-        }
-    }
 
     /// Values and all three gradients of the banded path equal burn's own padding,
     /// convolution and activation on Flex, for the layer shapes the nets use (stem, strided,

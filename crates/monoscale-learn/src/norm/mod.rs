@@ -131,22 +131,9 @@ fn runs_fused(bn: &BatchNorm, x: &Tensor<4>, activation: Activation) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::{assert_close, values};
     use burn::nn::{BatchNormConfig, GroupNormConfig};
     use burn::tensor::{Device, Distribution};
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data().try_to_vec::<f32>().unwrap()
-    }
-
-    fn assert_close(ours: &[f32], burns: &[f32], what: &str) {
-        assert_eq!(ours.len(), burns.len(), "{what}");
-        for (i, (a, b)) in ours.iter().zip(burns).enumerate() {
-            assert!(
-                (a - b).abs() <= 1e-4 * b.abs().max(1.0),
-                "{what}[{i}]: {a} vs {b}"
-            );
-        }
-    }
 
     /// Output, the gradients of x, γ and β, and the running statistics after the step equal
     /// burn's `BatchNorm` (+ ReLU) on Flex through autodiff, with and without the ReLU, for a

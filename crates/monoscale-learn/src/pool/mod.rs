@@ -66,11 +66,8 @@ fn runs_own_kernels(x: &Tensor<4>, spec: PoolSpec) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::values;
     use burn::tensor::{Device, Distribution, TensorData};
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data().try_to_vec::<f32>().unwrap()
-    }
 
     fn burns(x: Tensor<4>, spec: PoolSpec) -> Tensor<4> {
         let options = MaxPoolOptions::new(spec.kernel)

@@ -56,11 +56,8 @@ fn burns(x: Tensor<4>, skip: Option<Tensor<4>>) -> Tensor<4> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_support::values;
     use burn::tensor::{Device, Distribution};
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data().try_to_vec::<f32>().unwrap()
-    }
 
     /// Values and the gradients of x and of the skip equal burn's interpolate (+ add) on Flex
     /// through autodiff, with and without the skip, on odd and even sides.
