@@ -1,14 +1,15 @@
-//! Training augmentation (shared/DESIGN.md, "Augmentation"): colour jitter with p = 0.5
+//! Training augmentation (docs/architecture.md, "Augmentation"): colour jitter with p = 0.5
 //! (brightness, contrast, saturation 0.2; hue 0.1) for the network-input copies only, and a
 //! horizontal flip with p = 0.5 applied identically to the three frames, their flow and the
-//! intrinsics (`cx -> W - cx`). Draws come from a seeded generator, so a seed fixes them.
+//! intrinsics (`cx -> W - 1 - cx`, pixel centres at integers). Draws come from a seeded generator, so a seed fixes them.
 
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 
 use crate::image_buf::ImageF32;
 
 /// Augmentation strengths and probabilities; the defaults are the reference's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AugmentParams {
     /// Probability of colour jitter per sample.
     pub jitter_prob: f64,

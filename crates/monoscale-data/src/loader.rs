@@ -355,11 +355,24 @@ impl Loader {
 
     /// Starts the workers for `epoch`; the iterator yields the batches in order.
     pub fn epoch(&self, epoch: u64) -> EpochIter {
+        self.epoch_from(epoch, 0)
+    }
+
+    /// The number of batches in one epoch.
+    pub fn batches_per_epoch(&self) -> usize {
+        self.items.len().div_ceil(self.config.batch_size)
+    }
+
+    /// Like [`Loader::epoch`], but starting at batch `first_batch` (counted from 0): a resumed
+    /// training run continues with exactly the batches an uninterrupted one would have seen,
+    /// since the order and each sample's augmentation depend only on seed, epoch and sample.
+    pub fn epoch_from(&self, epoch: u64, first_batch: usize) -> EpochIter {
         let order: Arc<[usize]> = self.epoch_order(epoch).into();
         let batches = order.len().div_ceil(self.config.batch_size);
-        let next = Arc::new(AtomicUsize::new(0));
+        let first_batch = first_batch.min(batches);
+        let next = Arc::new(AtomicUsize::new(first_batch));
         let (tx, rx) = bounded(self.config.prefetch_batches);
-        let workers = (0..self.config.workers.min(batches.max(1)))
+        let workers = (0..self.config.workers.min((batches - first_batch).max(1)))
             .map(|_| {
                 let (loader, order, next, tx) =
                     (self.clone(), order.clone(), next.clone(), tx.clone());
@@ -382,7 +395,7 @@ impl Loader {
             rx: Some(rx),
             workers,
             pending: BTreeMap::new(),
-            next_batch: 0,
+            next_batch: first_batch,
             batches,
         }
     }

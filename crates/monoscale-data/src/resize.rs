@@ -38,8 +38,13 @@ pub fn resize_rgb8(rgb: &RgbImage, to: Resolution) -> RgbImage {
     image::imageops::resize(rgb, to.width, to.height, FilterType::Lanczos3)
 }
 
-/// The intrinsics of an image of `native` size `(width, height)` resized to `to`.
-pub fn resized_intrinsics(k: &Intrinsics, native: (u32, u32), to: Resolution) -> Intrinsics {
+/// The intrinsics of an image of `native` size `(width, height)` resized to `to` (an error
+/// for a zero size).
+pub fn resized_intrinsics(
+    k: &Intrinsics,
+    native: (u32, u32),
+    to: Resolution,
+) -> Result<Intrinsics, monoscale_geom::GeomError> {
     k.resized(native, to.wh())
 }
 
@@ -78,8 +83,8 @@ mod tests {
     #[test]
     fn intrinsics_scale_with_the_resize() {
         let k = Intrinsics::new(718.856, 718.856, 607.1928, 185.2157).unwrap();
-        let r = resized_intrinsics(&k, (1241, 376), Resolution::KITTI_TRAIN);
+        let r = resized_intrinsics(&k, (1241, 376), Resolution::KITTI_TRAIN).unwrap();
         assert!((r.fx - 718.856 * 640.0 / 1241.0).abs() < 1e-9);
-        assert!((r.cy - 185.2157 * 192.0 / 376.0).abs() < 1e-9);
+        assert!((r.cy - ((185.2157 + 0.5) * 192.0 / 376.0 - 0.5)).abs() < 1e-9);
     }
 }

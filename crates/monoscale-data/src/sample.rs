@@ -259,7 +259,7 @@ impl Sequence {
                 });
             }
         };
-        let intrinsics = resized_intrinsics(&native_intrinsics, native_size, options.resolution);
+        let intrinsics = resized_intrinsics(&native_intrinsics, native_size, options.resolution)?;
         Ok(Self {
             name,
             dir,

@@ -107,6 +107,24 @@ fn same_seed_same_batches_whatever_the_worker_count() {
 }
 
 #[test]
+fn an_epoch_started_part_way_yields_the_remaining_batches_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = write_folder(dir.path(), 9);
+    let loader = Loader::new(vec![seq], config(2)).unwrap();
+    let all: Vec<_> = loader.epoch(2).map(Result::unwrap).collect();
+    assert_eq!(all.len(), loader.batches_per_epoch());
+    assert!(all.len() >= 3, "the fixture needs a few batches");
+    let rest: Vec<_> = loader.epoch_from(2, 2).map(Result::unwrap).collect();
+    assert_eq!(rest.len(), all.len() - 2);
+    for (x, y) in all[2..].iter().zip(&rest) {
+        assert_eq!(x.ids, y.ids);
+        assert_eq!(x.flipped, y.flipped);
+        assert_eq!(x.target_inputs, y.target_inputs);
+    }
+    assert_eq!(loader.epoch_from(2, 99).count(), 0, "past the end: nothing");
+}
+
+#[test]
 fn flip_mirrors_frames_intrinsics_and_flow_together() {
     let dir = tempfile::tempdir().unwrap();
     let seq = write_folder(dir.path(), 4);
@@ -124,7 +142,8 @@ fn flip_mirrors_frames_intrinsics_and_flow_together() {
     let b = load_sample(&seq, 0, index, &flip, FlowMode::ForwardAndInverse, &params).unwrap();
     assert_eq!(b.target, a.target.flipped_horizontally());
     assert_eq!(b.sources[1], a.sources[1].flipped_horizontally());
-    assert_eq!(b.intrinsics.cx, f64::from(W) - a.intrinsics.cx);
+    // Pixel u becomes W - 1 - u, and so does the principal point.
+    assert_eq!(b.intrinsics.cx, f64::from(W) - 1.0 - a.intrinsics.cx);
     assert_eq!(b.intrinsics.fx, a.intrinsics.fx);
     // Frames move +2 px per frame along u (texture shifts left as the index grows).
     let fa = &a.flows.as_ref().unwrap()[1];

@@ -6,9 +6,11 @@ use crate::GeomError;
 
 /// Pinhole intrinsics in pixels: `u = fx x / z + cx`, `v = fy y / z + cy`.
 ///
-/// The principal point follows the convention of the reference implementation (and of
-/// KITTI's normalised intrinsics): a resize multiplies `cx` by the width ratio, and a
-/// horizontal flip maps `cx` to `W - cx` (shared/DESIGN.md, "Augmentation").
+/// Pixel centres sit at integer coordinates (as in OpenCV and KITTI's calibration): pixel
+/// `u` covers `[u - 1/2, u + 1/2]`, so an image `W` pixels wide spans `[-1/2, W - 1/2]`.
+/// Hence a resize by `s` maps a principal point `c` to `(c + 1/2) s - 1/2` (the image's edges
+/// stay its edges) and a horizontal flip maps pixel `u` to `W - 1 - u`, so `cx` to
+/// `W - 1 - cx` (docs/architecture.md, "Conventions").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
     /// Focal length along `u`, pixels.
@@ -34,7 +36,7 @@ impl Intrinsics {
     }
 
     /// KITTI-like intrinsics for a `width` x `height` image: `fx = 0.58 W`, `fy = 1.92 H`,
-    /// `cx = 0.5 W`, `cy = 0.5 H` (the synthetic world's default, shared/DESIGN.md).
+    /// `cx = 0.5 W`, `cy = 0.5 H` (the synthetic world's default, docs/architecture.md "Synthetic world").
     pub fn kitti_like(width: u32, height: u32) -> Self {
         let (w, h) = (f64::from(width), f64::from(height));
         Self {
@@ -50,16 +52,24 @@ impl Intrinsics {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
 
-    /// The intrinsics after resizing an image from `from` to `to` (both `(width, height)`).
-    pub fn resized(&self, from: (u32, u32), to: (u32, u32)) -> Self {
+    /// The intrinsics after resizing an image from `from` to `to` (both `(width, height)`):
+    /// `f -> f s`, `c -> (c + 1/2) s - 1/2` per axis. A zero size is an error.
+    pub fn resized(&self, from: (u32, u32), to: (u32, u32)) -> Result<Self, GeomError> {
+        if [from.0, from.1, to.0, to.1].contains(&0) {
+            return Err(GeomError::Invalid(format!(
+                "cannot resize intrinsics from {}x{} to {}x{}: image sizes must be at least 1 pixel",
+                from.0, from.1, to.0, to.1
+            )));
+        }
         let sx = f64::from(to.0) / f64::from(from.0);
         let sy = f64::from(to.1) / f64::from(from.1);
-        Self {
+        let centre = |c: f64, s: f64| (c + 0.5) * s - 0.5;
+        Ok(Self {
             fx: self.fx * sx,
             fy: self.fy * sy,
-            cx: self.cx * sx,
-            cy: self.cy * sy,
-        }
+            cx: centre(self.cx, sx),
+            cy: centre(self.cy, sy),
+        })
     }
 
     /// The intrinsics after cropping `left` columns and `top` rows off the image.
@@ -71,10 +81,11 @@ impl Intrinsics {
         }
     }
 
-    /// The intrinsics of the horizontally flipped image of width `width`: `cx -> W - cx`.
+    /// The intrinsics of the horizontally flipped image of width `width`: pixel `u` becomes
+    /// `W - 1 - u`, so `cx -> W - 1 - cx`.
     pub fn flipped_horizontally(&self, width: u32) -> Self {
         Self {
-            cx: f64::from(width) - self.cx,
+            cx: f64::from(width) - 1.0 - self.cx,
             ..*self
         }
     }
@@ -124,13 +135,29 @@ mod tests {
     }
 
     #[test]
-    fn resize_halves_everything_when_halving() {
+    fn resize_keeps_the_image_edges_and_the_centre_pixel() {
         let k = Intrinsics::new(700.0, 710.0, 600.0, 180.0).unwrap();
-        let r = k.resized((1240, 376), (620, 188));
+        let r = k.resized((1240, 376), (620, 188)).unwrap();
         assert_relative_eq!(r.fx, 350.0);
         assert_relative_eq!(r.fy, 355.0);
-        assert_relative_eq!(r.cx, 300.0);
-        assert_relative_eq!(r.cy, 90.0);
+        // The left edge u = -1/2 stays the left edge; pixel 600's centre lands half-way
+        // between the new pixels 299 and 300.
+        assert_relative_eq!(r.cx, 299.75);
+        assert_relative_eq!(r.cy, 89.75);
+        // A principal point on the image's centre stays on the centre: (W - 1) / 2.
+        let centred = Intrinsics::new(700.0, 700.0, 619.5, 187.5).unwrap();
+        let r = centred.resized((1240, 376), (640, 192)).unwrap();
+        assert_relative_eq!(r.cx, 319.5, epsilon = 1e-9);
+        assert_relative_eq!(r.cy, 95.5, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn resize_refuses_a_zero_size() {
+        let k = Intrinsics::new(700.0, 710.0, 600.0, 180.0).unwrap();
+        for (from, to) in [((0, 376), (640, 192)), ((1240, 376), (640, 0))] {
+            let err = k.resized(from, to).unwrap_err().to_string();
+            assert!(err.contains("at least 1 pixel"), "{err}");
+        }
     }
 
     #[test]
@@ -145,15 +172,16 @@ mod tests {
     }
 
     #[test]
-    fn flip_mirrors_projection() {
+    fn flip_maps_pixel_u_to_w_minus_1_minus_u() {
         let k = Intrinsics::new(400.0, 400.0, 300.0, 100.0).unwrap();
-        let width = 640;
-        let flipped = k.flipped_horizontally(width);
-        let point = Point3::new(1.5, -0.2, 8.0);
+        let flipped = k.flipped_horizontally(640);
+        // A point seen at pixel column 0 in the image is seen, mirrored, at column 639 of the
+        // flipped one (what `image::imageops::flip_horizontal` does to the pixels).
+        let point = k.backproject(&Point2::new(0.0, 40.0), 8.0);
         let mirrored = Point3::new(-point.x, point.y, point.z);
-        let u = k.project(&point).unwrap().x;
-        let u_flipped = flipped.project(&mirrored).unwrap().x;
-        assert_relative_eq!(u_flipped, f64::from(width) - u, epsilon = 1e-9);
+        assert_relative_eq!(flipped.project(&mirrored).unwrap().x, 639.0, epsilon = 1e-9);
+        // And the principal point's column mirrors the same way: 300 -> 339.
+        assert_relative_eq!(flipped.cx, 339.0);
     }
 
     #[test]

@@ -25,7 +25,8 @@ const BORDER: usize = 5;
 const BORDER_WEIGHTS: [f32; BORDER] = [0.14, 0.14, 0.4472, 0.4472, 0.4472];
 
 /// Farnebäck parameters; the defaults are shared/DESIGN.md's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FarnebackParams {
     /// Scale between pyramid levels (0.5: each level halves the image).
     pub pyr_scale: f64,
