@@ -14,6 +14,7 @@ pub mod norm;
 pub mod optim;
 pub mod pool;
 pub mod scale;
+pub mod train;
 pub mod upsample;
 
 mod flex_values;

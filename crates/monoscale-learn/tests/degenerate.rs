@@ -70,13 +70,13 @@ fn assert_all_terms_finite(inputs: &Inputs) {
         mask.clone(),
         depth_t.clone(),
         inv_k.clone(),
-        CAMERA_HEIGHT_M as f32,
+        &[CAMERA_HEIGHT_M as f32],
     );
     let prior_plane = fit_ground_plane(
         plane_region_prior(H, W, &device),
         depth_t.clone().detach(),
         inv_k.clone(),
-        CAMERA_HEIGHT_M as f32,
+        &[CAMERA_HEIGHT_M as f32],
     );
     let terms = vec![
         (LossTerm::Reconstruction, reconstruction_loss(min_pe, keep)),
@@ -100,10 +100,7 @@ fn assert_all_terms_finite(inputs: &Inputs) {
             LossTerm::TranslationScaling,
             translation_scaling_loss(translation_of(t_fwd.clone()), &plane),
         ),
-        (
-            LossTerm::CameraHeight,
-            camera_height_loss(&plane, CAMERA_HEIGHT_M as f32),
-        ),
+        (LossTerm::CameraHeight, camera_height_loss(&plane)),
         (
             LossTerm::PlaneConsistency,
             plane_consistency(mask.clone(), depth_t.clone(), inv_k.clone(), &prior_plane),
@@ -166,7 +163,7 @@ fn zero_plane_weights_are_finite_and_report_no_plane() {
         image_tensor(&inputs.plane_mask, 1, &device),
         image_tensor(&inputs.depth_target, 1, &device),
         inv_k,
-        CAMERA_HEIGHT_M as f32,
+        &[CAMERA_HEIGHT_M as f32],
     );
     assert_eq!(plane.valid_flags(), vec![false]);
     let ds: f32 =

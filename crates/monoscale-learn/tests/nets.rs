@@ -161,7 +161,7 @@ fn wrong_input_sizes_are_errors_naming_the_input() {
 }
 
 #[test]
-fn egomotion_output_scale_multiplies_the_pose() {
+fn egomotion_output_scales_multiply_translation_and_rotation() {
     let device = Device::flex();
     let mut ego = EgomotionNetConfig::new()
         .with_width_multiplier(0.25)
@@ -177,15 +177,21 @@ fn egomotion_output_scale_multiplies_the_pose() {
         .into_data()
         .try_to_vec::<f32>()
         .unwrap();
-    ego.output_scale = 1.0;
+    ego.translation_scale = 1.0;
+    ego.rotation_scale = 1.0;
     let raw: Vec<f32> = ego
         .forward(t, s, flow)
         .unwrap()
         .into_data()
         .try_to_vec::<f32>()
         .unwrap();
-    for (a, b) in small.iter().zip(&raw) {
-        assert!((a * 100.0 - b).abs() <= 1e-4 * b.abs().max(1.0), "{a} {b}");
+    for (i, (a, b)) in small.iter().zip(&raw).enumerate() {
+        // Translation first (0.3 m per unit), then rotation (0.01 rad per unit).
+        let factor = if i < 3 { 1.0 / 0.3 } else { 100.0 };
+        assert!(
+            (a * factor - b).abs() <= 1e-4 * b.abs().max(1.0),
+            "{i}: {a} {b}"
+        );
     }
 }
 

@@ -68,14 +68,14 @@ fn all_three_nets_round_trip_with_their_configs() {
 
     let ego_cfg = EgomotionNetConfig::new()
         .with_width_multiplier(0.25)
-        .with_output_scale(0.02)
+        .with_translation_scale(0.02)
         .with_image_height(H)
         .with_image_width(W);
     let ego = ego_cfg.init(&device).unwrap();
     save_checkpoint(dir.path(), &ego_cfg, &ego).unwrap();
     let (cfg, loaded): (EgomotionNetConfig, EgomotionNet) =
         load_checkpoint(dir.path(), &device).unwrap();
-    assert_eq!(cfg.output_scale, 0.02);
+    assert_eq!(cfg.translation_scale, 0.02);
     let t = image.clone().narrow(0, 0, 1);
     let s = image.narrow(0, 1, 1);
     let flow = Tensor::<4>::ones([1, 2, H, W], &device);

@@ -35,7 +35,7 @@ fn recovers_camera_height_and_normal_over_the_ground_mask() {
             image_tensor(&view.ground, 1, &device),
             image_tensor(&view.depth, 1, &device),
             inv_k.clone(),
-            CAMERA_HEIGHT_M as f32,
+            &[CAMERA_HEIGHT_M as f32],
         );
         assert_eq!(fit.valid_flags(), vec![true]);
         let h = to_vec(fit.height_m)[0];
@@ -64,7 +64,7 @@ fn doubled_depth_gives_scale_one_half() {
         image_tensor(&view.ground, 1, &device),
         image_tensor(&view.depth, 1, &device).mul_scalar(2.0),
         inv_k,
-        CAMERA_HEIGHT_M as f32,
+        &[CAMERA_HEIGHT_M as f32],
     );
     let (h, s) = (to_vec(fit.height_m)[0], to_vec(fit.scale)[0]);
     eprintln!("depth ×2: h = {h:.5} m, s = {s:.5}");
@@ -96,7 +96,7 @@ fn agrees_with_the_f64_reference_fit() {
         image_tensor(&mask, 1, &device),
         image_tensor(&depth, 1, &device),
         inv_k,
-        CAMERA_HEIGHT_M as f32,
+        &[CAMERA_HEIGHT_M as f32],
     );
     let intr = intrinsics();
     let (mut points, mut weights) = (Vec::new(), Vec::new());
@@ -150,7 +150,7 @@ fn height_gradients_match_central_differences() {
         .map(|(g, r)| if *g > 0.5 { 0.7 + 0.2 * r } else { 0.05 })
         .collect();
     let height = |d: Tensor<4>, m: Tensor<4>| {
-        fit_ground_plane(m, d, inv_k.clone(), CAMERA_HEIGHT_M as f32).height_m
+        fit_ground_plane(m, d, inv_k.clone(), &[CAMERA_HEIGHT_M as f32]).height_m
     };
     let d_leaf = image_tensor(&depth, 1, &device).require_grad();
     let m_leaf = image_tensor(&mask, 1, &device).require_grad();

@@ -98,7 +98,7 @@ impl ToyScene {
             self.mask.clone(),
             depth.clone(),
             self.inv_k.clone(),
-            CAMERA_HEIGHT_M as f32,
+            &[CAMERA_HEIGHT_M as f32],
         );
         let config = LossConfig::new();
         match losses {
@@ -108,7 +108,7 @@ impl ToyScene {
                     + translation_scaling_loss(translation, &plane)
                         .mul_scalar(config.weight(LossTerm::TranslationScaling, 1))
             }
-            Losses::CameraHeight => camera_height_loss(&plane, CAMERA_HEIGHT_M as f32),
+            Losses::CameraHeight => camera_height_loss(&plane),
         }
     }
 }
@@ -197,7 +197,8 @@ fn train_per_pixel(losses: Losses) -> (Vec<f32>, f32, f32) {
         model = optim.step(learning_rate(step), model, grads);
     }
     let depth = scene.depth_true * model.log_depth_scale.val().exp();
-    let height = fit_ground_plane(scene.mask, depth, scene.inv_k, CAMERA_HEIGHT_M as f32).height_m;
+    let height =
+        fit_ground_plane(scene.mask, depth, scene.inv_k, &[CAMERA_HEIGHT_M as f32]).height_m;
     (
         to_vec(model.log_depth_scale.val().exp()),
         model.log_translation_scale.val().exp().into_scalar(),

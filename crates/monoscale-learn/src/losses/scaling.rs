@@ -14,8 +14,8 @@ use crate::scale::GroundPlane;
 ///
 /// # Shapes
 /// Returns `[1]`.
-pub fn camera_height_loss(plane: &GroundPlane, camera_height_m: f32) -> Tensor<1> {
-    let error = plane.height_m.clone().sub_scalar(camera_height_m).abs(); // [B]
+pub fn camera_height_loss(plane: &GroundPlane) -> Tensor<1> {
+    let error = (plane.height_m.clone() - plane.known_height_m.clone()).abs(); // [B]
     masked_mean(error, plane.valid.clone())
 }
 
@@ -60,6 +60,7 @@ mod tests {
             normal: Tensor::from_floats([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]], device),
             height_m: Tensor::from_floats([1.7, 1.7], device),
             scale: Tensor::from_floats(scale, device),
+            known_height_m: Tensor::from_floats([1.7, 1.7], device),
             valid: Tensor::from_floats(valid, device),
         }
     }

@@ -1,6 +1,7 @@
 //! The egomotion net (shared/DESIGN.md, "Egomotion net"): target RGB, source RGB and the
 //! optical flow between them (8 channels) through 7 blocks of weight-standardised conv +
-//! GroupNorm + ReLU (stride 2), a 1x1 conv to 6, the spatial mean and a 0.01 scale. Called
+//! GroupNorm + ReLU (stride 2), a 1x1 conv to 6, the spatial mean and a scale per half
+//! (translation, rotation). Called
 //! with (target, source) it returns `[v, w]` of `T_source_target` (translation first; through
 //! the SE(3) exponential, DESIGN.md "Conventions").
 
@@ -35,9 +36,17 @@ pub struct EgomotionNetConfig {
     /// GroupNorm group count; block widths are rounded up to a multiple of it.
     #[config(default = 16)]
     pub group_count: usize,
-    /// Scale applied to the spatially averaged 6-vector (keeps initial poses small).
+    /// Scale on the translation half `v` of the averaged 6-vector, metres per unit of net
+    /// output. The reference scales all six outputs by 0.01 in its 30 m depth unit, i.e. 0.3 m
+    /// of translation per unit; in metres 0.01 gives starting motions about 50 times too small
+    /// to learn from (docs/architecture.md, "Egomotion net"), so the default is the reference's
+    /// factor restated in metres.
+    #[config(default = 0.3)]
+    pub translation_scale: f64,
+    /// Scale on the rotation half `w` (radians per unit of net output; unit-free, so the
+    /// reference's 0.01 carries over unchanged).
     #[config(default = 0.01)]
-    pub output_scale: f64,
+    pub rotation_scale: f64,
     /// Input image height in pixels.
     #[config(default = 192)]
     pub image_height: usize,
@@ -66,12 +75,13 @@ impl EgomotionNetConfig {
         if self.group_count == 0 {
             return bad("egomotion.group_count", "0".into(), "at least 1");
         }
-        if !self.output_scale.is_finite() {
-            return bad(
-                "egomotion.output_scale",
-                self.output_scale.to_string(),
-                "a finite number",
-            );
+        for (field, scale) in [
+            ("egomotion.translation_scale", self.translation_scale),
+            ("egomotion.rotation_scale", self.rotation_scale),
+        ] {
+            if !(scale.is_finite() && scale > 0.0) {
+                return bad(field, scale.to_string(), "a finite number > 0");
+            }
         }
         for (field, side) in [
             ("egomotion.image_height", self.image_height),
@@ -107,7 +117,8 @@ impl EgomotionNetConfig {
         Ok(EgomotionNet {
             blocks,
             pose: Conv2dConfig::new([in_ch, POSE_DIM], [1, 1]).init(device),
-            output_scale: self.output_scale,
+            translation_scale: self.translation_scale,
+            rotation_scale: self.rotation_scale,
             image_height: self.image_height,
             image_width: self.image_width,
         })
@@ -149,8 +160,10 @@ pub struct EgomotionNet {
     pub blocks: Vec<WsConvBlock>,
     /// 1x1 conv to the 6 pose channels.
     pub pose: Conv2d,
-    /// Scale on the averaged output.
-    pub output_scale: f64,
+    /// Scale on the translation half of the averaged output (metres per unit).
+    pub translation_scale: f64,
+    /// Scale on the rotation half of the averaged output (radians per unit).
+    pub rotation_scale: f64,
     /// Configured input height (pixels).
     pub image_height: usize,
     /// Configured input width (pixels).
@@ -187,10 +200,13 @@ impl EgomotionNet {
         let x = stack_egomotion_input(target, source, flow); // [B, 8, H, W]
         let x = self.blocks.iter().fold(x, |x, block| block.forward(x)); // [B, C, H/128, W/128]
         let x = conv::forward(&self.pose, x, Activation::Identity); // [B, 6, h, w]
-        let pose = x.mean_dim(3).mean_dim(2); // [B, 6, 1, 1]
-        Ok(pose
-            .reshape([batch, POSE_DIM])
-            .mul_scalar(self.output_scale))
+        let pose = x.mean_dim(3).mean_dim(2).reshape([batch, POSE_DIM]); // [B, 6]
+        let translation = pose
+            .clone()
+            .narrow(1, 0, 3)
+            .mul_scalar(self.translation_scale);
+        let rotation = pose.narrow(1, 3, 3).mul_scalar(self.rotation_scale);
+        Ok(Tensor::cat(vec![translation, rotation], 1)) // [B, 6]
     }
 }
 

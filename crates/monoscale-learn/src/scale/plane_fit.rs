@@ -36,6 +36,9 @@ pub struct GroundPlane {
     pub height_m: Tensor<1>,
     /// Scale factors `s = h_known / h`, `[B]`, detached; 1 where no plane was found.
     pub scale: Tensor<1>,
+    /// The known camera heights `h_known` the factors refer to (metres), `[B]`; 1 m stands in
+    /// for an unusable height, whose element is then invalid.
+    pub known_height_m: Tensor<1>,
     /// 1 where a plane was found, else 0, `[B]`.
     pub valid: Tensor<1>,
 }
@@ -58,12 +61,16 @@ impl GroundPlane {
 /// points back-projected at their full-resolution pixel coordinates.
 ///
 /// # Shapes
-/// `plane_mask` and `depth_m` `[B, 1, H, W]`, `inv_k` `[B, 3, 3]` (full-resolution intrinsics).
+/// `plane_mask` and `depth_m` `[B, 1, H, W]`, `inv_k` `[B, 3, 3]` (full-resolution intrinsics),
+/// `camera_heights_m` one known height per batch element (a batch may mix cameras).
+///
+/// # Panics
+/// If `camera_heights_m` does not hold `B` heights.
 pub fn fit_ground_plane(
     plane_mask: Tensor<4>,
     depth_m: Tensor<4>,
     inv_k: Tensor<3>,
-    camera_height_m: f32,
+    camera_heights_m: &[f32],
 ) -> GroundPlane {
     let [b, _, _, _] = depth_m.dims();
     let subsample = AvgPoolOptions::new([1, 1]).with_stride([PLANE_DOWNSAMPLE, PLANE_DOWNSAMPLE]);
@@ -74,7 +81,7 @@ pub fn fit_ground_plane(
     let pixels = subsampled_pixels(h, w, &device).expand([b, 3, h * w]); // [B, 3, n]
     let points = inv_k.matmul(pixels) * depth.reshape([b, 1, h * w]); // [B, 3, n]
     let weights = mask.powi_scalar(3).reshape([b, h * w]); // [B, n]
-    fit_plane_to_points(points, weights, camera_height_m)
+    fit_plane_to_points(points, weights, camera_heights_m)
 }
 
 /// Full-resolution homogeneous coordinates of the subsampled pixels, `[1, 3, h * w]`.
@@ -86,18 +93,27 @@ fn subsampled_pixels(h: usize, w: usize, device: &Device) -> Tensor<3> {
 
 /// The weighted plane fit of the module doc on explicit points.
 ///
-/// A `camera_height_m` that is not positive and finite (callers validate it; monoscale-data does
-/// when it reads a sample) marks every element invalid, `s = 1`, so that it cannot put a NaN or
+/// A known height that is not positive and finite (callers validate it; monoscale-data does
+/// when it reads a sample) marks its element invalid, `s = 1`, so that it cannot put a NaN or
 /// infinite scale into the scaling losses.
 ///
 /// # Shapes
-/// `points` `[B, 3, N]` (camera frame, metres), `weights` `[B, N]` (non-negative).
+/// `points` `[B, 3, N]` (camera frame, metres), `weights` `[B, N]` (non-negative),
+/// `camera_heights_m` one known height per batch element.
+///
+/// # Panics
+/// If `camera_heights_m` does not hold `B` heights.
 pub fn fit_plane_to_points(
     points: Tensor<3>,
     weights: Tensor<2>,
-    camera_height_m: f32,
+    camera_heights_m: &[f32],
 ) -> GroundPlane {
     let [b, _, n] = points.dims();
+    assert_eq!(
+        camera_heights_m.len(),
+        b,
+        "one known camera height per batch element"
+    );
     let device = points.device();
     let w = weights.reshape([b, 1, n]); // [B, 1, N]
     let total = w.clone().sum_dim(2); // [B, 1, 1]
@@ -137,33 +153,34 @@ pub fn fit_plane_to_points(
     let unit = normal / norm; // [B, 3, 1]
     let signed_distance = (points * unit.clone()).sum_dim(1); // [B, 1, N]
     let height = (signed_distance * w).sum_dim(2) / total_safe; // [B, 1, 1]
-    let known_height_ok = camera_height_m.is_finite() && camera_height_m > 0.0;
-    // An unusable known height accepts no fitted height at all (nothing exceeds infinity).
-    let min_height = if known_height_ok {
-        MIN_HEIGHT_M
-    } else {
-        f32::INFINITY
+    // An unusable known height gets the stand-in 1 m and accepts no fitted height at all
+    // (nothing exceeds infinity), so its element is invalid and nothing non-finite enters.
+    let usable = |h: f32| h.is_finite() && h > 0.0;
+    let per_element = |f: &dyn Fn(f32) -> f32| {
+        let values: Vec<f32> = camera_heights_m.iter().map(|&h| f(h)).collect();
+        Tensor::<1>::from_floats(values.as_slice(), &device).reshape([b, 1, 1])
     };
-    let known_height = if known_height_ok {
-        camera_height_m
-    } else {
-        1.0
-    };
-    let valid = spans_plane.bool_and(height.clone().greater_elem(min_height)); // [B, 1, 1]
+    let known = per_element(&|h| if usable(h) { h } else { 1.0 });
+    let min_height = per_element(&|h| {
+        if usable(h) {
+            MIN_HEIGHT_M
+        } else {
+            f32::INFINITY
+        }
+    });
+    let valid = spans_plane.bool_and(height.clone().greater(min_height)); // [B, 1, 1]
     let invalid = valid.clone().bool_not();
     // The stand-in height keeps the division finite; the mask then makes "no plane" exactly 1.
     let height_safe = height
         .clone()
         .detach()
-        .mask_fill(invalid.clone(), known_height);
-    let scale = height_safe
-        .recip()
-        .mul_scalar(known_height)
-        .mask_fill(invalid, 1.0);
+        .mask_where(invalid.clone(), known.clone());
+    let scale = (known.clone() / height_safe).mask_fill(invalid, 1.0);
     GroundPlane {
         normal: unit.reshape([b, 3]),
         height_m: height.reshape([b]),
         scale: scale.reshape([b]),
+        known_height_m: known.reshape([b]),
         valid: valid.float().reshape([b]),
     }
 }
@@ -230,7 +247,7 @@ mod tests {
             burn::tensor::Distribution::Uniform(1.0, 5.0),
             &device,
         );
-        let fit = fit_plane_to_points(points, Tensor::zeros([2, 50], &device), 1.7);
+        let fit = fit_plane_to_points(points, Tensor::zeros([2, 50], &device), &[1.7, 1.7]);
         assert_eq!(fit.valid_flags(), vec![false, false]);
         let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
         assert_eq!(scale, vec![1.0, 1.0]);
@@ -252,14 +269,34 @@ mod tests {
         data.extend(z);
         let points = Tensor::<3>::from_data(TensorData::new(data, [1, 3, 30]), &device);
         let weights = Tensor::<2>::ones([1, 30], &device);
-        let good = fit_plane_to_points(points.clone(), weights.clone(), 1.7);
+        let good = fit_plane_to_points(points.clone(), weights.clone(), &[1.7]);
         assert_eq!(good.valid_flags(), vec![true]);
         for known in [0.0, -1.7, f32::NAN, f32::INFINITY] {
-            let fit = fit_plane_to_points(points.clone(), weights.clone(), known);
+            let fit = fit_plane_to_points(points.clone(), weights.clone(), &[known]);
             assert_eq!(fit.valid_flags(), vec![false], "known height {known}");
             let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
             assert_eq!(scale, vec![1.0], "known height {known}");
         }
+    }
+
+    #[test]
+    fn each_batch_element_uses_its_own_known_height() {
+        let device = Device::flex();
+        // The same points on y = 1.7 twice, known heights 3.4 m and 1.7 m, then a bad one.
+        let (x, z): (Vec<f32>, Vec<f32>) = (0..30)
+            .map(|i| ((i % 6) as f32 - 2.5, 3.0 + (i / 6) as f32))
+            .unzip();
+        let mut one = x;
+        one.extend(vec![1.7f32; 30]);
+        one.extend(z);
+        let data: Vec<f32> = one.iter().cycle().take(3 * 90).copied().collect();
+        let points = Tensor::<3>::from_data(TensorData::new(data, [3, 3, 30]), &device);
+        let fit = fit_plane_to_points(points, Tensor::ones([3, 30], &device), &[3.4, 1.7, -1.0]);
+        assert_eq!(fit.valid_flags(), vec![true, true, false]);
+        let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
+        assert!((scale[0] - 2.0).abs() < 1e-4, "{scale:?}");
+        assert!((scale[1] - 1.0).abs() < 1e-4, "{scale:?}");
+        assert_eq!(scale[2], 1.0);
     }
 
     #[test]
@@ -270,7 +307,7 @@ mod tests {
         data.extend(vec![1.7f32; 20]);
         data.extend(z);
         let points = Tensor::<3>::from_data(TensorData::new(data, [1, 3, 20]), &device);
-        let fit = fit_plane_to_points(points, Tensor::ones([1, 20], &device), 1.7);
+        let fit = fit_plane_to_points(points, Tensor::ones([1, 20], &device), &[1.7]);
         assert_eq!(fit.valid_flags(), vec![false]);
     }
 }

@@ -1,0 +1,330 @@
+//! [`TrainConfig`]: every knob of a training run in one TOML file, the checked-in presets, and
+//! the checks that turn a bad value into an error naming the key.
+//!
+//! A config file must give every key (no silent defaults: a typo or a missing key is an error
+//! naming it), so a run folder's `config.toml` alone says how its weights were made. The
+//! presets are complete files a user can copy and edit (`presets/*.toml` in this crate).
+
+use std::path::Path;
+
+use monoscale_data::augment::AugmentParams;
+use monoscale_data::flow::FarnebackParams;
+use serde::{Deserialize, Serialize};
+
+use super::TrainError;
+use crate::losses::LossConfig;
+use crate::nets::{
+    DepthDecoderConfig, DepthNetConfig, EgomotionNetConfig, PlaneDecoderConfig, PlaneNetConfig,
+    ResNet18EncoderConfig,
+};
+
+/// The checked-in presets: `(name, TOML text)`.
+pub const PRESETS: [(&str, &str); 5] = [
+    ("kitti", include_str!("../../presets/kitti.toml")),
+    ("robotcar", include_str!("../../presets/robotcar.toml")),
+    ("synthetic", include_str!("../../presets/synthetic.toml")),
+    ("demo", include_str!("../../presets/demo.toml")),
+    ("tiny", include_str!("../../presets/tiny.toml")),
+];
+
+/// Network sizes and output ranges, shared by the three nets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Training image height, pixels (a multiple of 32, at least 64).
+    pub height: usize,
+    /// Training image width, pixels (a multiple of 32, at least 64).
+    pub width: usize,
+    /// Channel multiplier of the depth and plane nets' ResNet18 encoders (1.0: the paper's).
+    pub encoder_width_multiplier: f64,
+    /// Channel multiplier of the egomotion net (1.0: the paper's 16 .. 256).
+    pub egomotion_width_multiplier: f64,
+    /// GroupNorm groups in the egomotion net.
+    pub group_count: usize,
+    /// Smallest depth the depth net can output, metres.
+    pub min_depth_m: f64,
+    /// Largest depth the depth net can output, metres.
+    pub max_depth_m: f64,
+    /// Metres of translation per unit of egomotion output (docs/architecture.md, "Egomotion
+    /// net": 0.3 is the reference's 0.01 in its 30 m unit).
+    pub translation_scale: f64,
+    /// Radians of rotation per unit of egomotion output.
+    pub rotation_scale: f64,
+}
+
+/// How batches are made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Samples per batch in the depth-pose and scaled stages (the reference: 6).
+    pub batch_size: usize,
+    /// Samples per batch in the plane stage (the reference: 15).
+    pub plane_batch_size: usize,
+    /// Loader worker threads.
+    pub workers: usize,
+    /// Finished batches that may wait in the queue.
+    pub prefetch_batches: usize,
+    /// Shuffle the samples every epoch.
+    pub shuffle: bool,
+    /// Drop samples whose frames cannot be read (with a warning) instead of stopping.
+    pub skip_bad_frames: bool,
+    /// Colour jitter and flip.
+    pub augment: AugmentParams,
+    /// Farnebäck optical flow for the egomotion input.
+    pub flow: FarnebackParams,
+}
+
+/// Adam and the learning-rate schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// Learning rate of the depth net.
+    pub lr_depth: f64,
+    /// Learning rate of the egomotion net.
+    pub lr_egomotion: f64,
+    /// Learning rate of the plane net.
+    pub lr_plane: f64,
+    /// The depth and egomotion learning rates halve every this many epochs.
+    pub halve_every_epochs: usize,
+    /// The plane learning rate halves every this many epochs.
+    pub plane_halve_every_epochs: usize,
+    /// Adam's first-moment decay.
+    pub beta_1: f32,
+    /// Adam's second-moment decay.
+    pub beta_2: f32,
+    /// Adam's epsilon (PyTorch's 1e-8).
+    pub epsilon: f32,
+}
+
+/// Epochs, checkpoints and the guards of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleConfig {
+    /// Epochs of stage 1 (depth + egomotion, base loss).
+    pub depth_pose_epochs: usize,
+    /// Epochs of stage 2 (plane net).
+    pub plane_epochs: usize,
+    /// Epochs of stage 3 (scaled training).
+    pub scaled_epochs: usize,
+    /// At most this many iterations per epoch (0: every batch of the training split).
+    pub max_iterations_per_epoch: usize,
+    /// At most this many validation batches per epoch (0: the whole validation split).
+    pub validation_batches: usize,
+    /// A checkpoint every this many iterations (and at every epoch's end).
+    pub checkpoint_every: usize,
+    /// The run stops with an error after this many consecutive skipped (non-finite) steps.
+    pub max_bad_steps: usize,
+}
+
+/// Every setting of a training run; `config.toml` in a run folder.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Seed of the weight initialisation, the data order and the augmentation.
+    pub seed: u64,
+    /// Network sizes.
+    pub model: ModelConfig,
+    /// Loss weights (docs/architecture.md, "Losses").
+    pub loss: LossConfig,
+    /// Batches.
+    pub data: DataConfig,
+    /// Optimiser.
+    pub optim: OptimConfig,
+    /// Epochs, checkpoints, guards.
+    pub schedule: ScheduleConfig,
+}
+
+impl TrainConfig {
+    /// The preset called `name` (see [`PRESETS`]).
+    pub fn preset(name: &str) -> Result<Self, TrainError> {
+        let (_, text) =
+            PRESETS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .ok_or_else(|| TrainError::UnknownPreset {
+                    name: name.to_string(),
+                    known: PRESETS.map(|(n, _)| n).join(", "),
+                })?;
+        Self::from_toml(text, Path::new(&format!("<preset {name}>")))
+    }
+
+    /// Reads and checks a config file.
+    pub fn read(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses and checks config text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self, TrainError> {
+        let config: Self = toml::from_str(text).map_err(|e| TrainError::BadConfigFile {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        config
+            .validate()
+            .map_err(|message| TrainError::BadConfigFile {
+                path: origin.to_path_buf(),
+                message,
+            })?;
+        Ok(config)
+    }
+
+    /// The TOML text of this config (every key written).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a TrainConfig always serialises")
+    }
+
+    /// Checks the values that the nets and the loader do not check themselves; the message
+    /// names the key as `section.field`.
+    pub fn validate(&self) -> Result<(), String> {
+        let m = &self.model;
+        for (key, side) in [("model.height", m.height), ("model.width", m.width)] {
+            if side < 64 || !side.is_multiple_of(32) {
+                return Err(format!(
+                    "{key} = {side}: expected a multiple of 32, at least 64"
+                ));
+            }
+        }
+        let positive = [
+            ("data.batch_size", self.data.batch_size),
+            ("data.plane_batch_size", self.data.plane_batch_size),
+            ("data.workers", self.data.workers),
+            ("data.prefetch_batches", self.data.prefetch_batches),
+            ("optim.halve_every_epochs", self.optim.halve_every_epochs),
+            (
+                "optim.plane_halve_every_epochs",
+                self.optim.plane_halve_every_epochs,
+            ),
+            ("schedule.checkpoint_every", self.schedule.checkpoint_every),
+            ("schedule.max_bad_steps", self.schedule.max_bad_steps),
+        ];
+        for (key, value) in positive {
+            if value == 0 {
+                return Err(format!("{key} = 0: expected at least 1"));
+            }
+        }
+        for (key, lr) in [
+            ("optim.lr_depth", self.optim.lr_depth),
+            ("optim.lr_egomotion", self.optim.lr_egomotion),
+            ("optim.lr_plane", self.optim.lr_plane),
+        ] {
+            if !(lr.is_finite() && lr > 0.0) {
+                return Err(format!("{key} = {lr}: expected a finite rate > 0"));
+            }
+        }
+        let o = &self.optim;
+        for (key, beta) in [("optim.beta_1", o.beta_1), ("optim.beta_2", o.beta_2)] {
+            if !(0.0..1.0).contains(&beta) {
+                return Err(format!("{key} = {beta}: expected 0 <= beta < 1"));
+            }
+        }
+        if !(o.epsilon.is_finite() && o.epsilon > 0.0) {
+            return Err(format!("optim.epsilon = {}: expected > 0", o.epsilon));
+        }
+        Ok(())
+    }
+
+    /// The encoder config of the depth and plane nets.
+    fn encoder(&self) -> ResNet18EncoderConfig {
+        ResNet18EncoderConfig::new()
+            .with_width_multiplier(self.model.encoder_width_multiplier)
+            .with_image_height(self.model.height)
+            .with_image_width(self.model.width)
+    }
+
+    /// The depth net this config trains.
+    pub fn depth_net(&self) -> DepthNetConfig {
+        DepthNetConfig::new()
+            .with_encoder(self.encoder())
+            .with_decoder(
+                DepthDecoderConfig::new()
+                    .with_min_depth_m(self.model.min_depth_m)
+                    .with_max_depth_m(self.model.max_depth_m),
+            )
+    }
+
+    /// The plane net this config trains.
+    pub fn plane_net(&self) -> PlaneNetConfig {
+        PlaneNetConfig::new()
+            .with_encoder(self.encoder())
+            .with_decoder(PlaneDecoderConfig::new())
+    }
+
+    /// The egomotion net this config trains.
+    pub fn egomotion_net(&self) -> EgomotionNetConfig {
+        EgomotionNetConfig::new()
+            .with_width_multiplier(self.model.egomotion_width_multiplier)
+            .with_group_count(self.model.group_count)
+            .with_translation_scale(self.model.translation_scale)
+            .with_rotation_scale(self.model.rotation_scale)
+            .with_image_height(self.model.height)
+            .with_image_width(self.model.width)
+    }
+
+    /// The depth/egomotion learning-rate factor in epoch `epoch` (from 0): halved every
+    /// `optim.halve_every_epochs`.
+    pub fn lr_factor(&self, epoch: usize) -> f64 {
+        halving(epoch, self.optim.halve_every_epochs)
+    }
+
+    /// The plane learning-rate factor in epoch `epoch` (from 0).
+    pub fn plane_lr_factor(&self, epoch: usize) -> f64 {
+        halving(epoch, self.optim.plane_halve_every_epochs)
+    }
+}
+
+/// `0.5^(epoch / every)` (integer division; `every` is validated to be positive).
+fn halving(epoch: usize, every: usize) -> f64 {
+    let halvings = i32::try_from(epoch / every.max(1)).unwrap_or(i32::MAX);
+    0.5f64.powi(halvings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_parses_validates_and_round_trips() {
+        for (name, _) in PRESETS {
+            let config = TrainConfig::preset(name).unwrap();
+            let back = TrainConfig::from_toml(&config.to_toml(), Path::new("x")).unwrap();
+            assert_eq!(back.to_toml(), config.to_toml(), "{name}");
+            config.depth_net().init(&burn::tensor::Device::flex()).ok();
+        }
+        let kitti = TrainConfig::preset("kitti").unwrap();
+        assert_eq!(kitti.optim.lr_egomotion, 2e-4);
+        assert_eq!(kitti.data.batch_size, 6);
+        assert_eq!(kitti.data.plane_batch_size, 15);
+        assert_eq!((kitti.model.height, kitti.model.width), (192, 640));
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let good = TrainConfig::preset("tiny").unwrap().to_toml();
+        let missing = good.replace("lr_plane = ", "lr_plane_typo = ");
+        let err = TrainConfig::from_toml(&missing, Path::new("run.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("run.toml") && err.contains("lr_plane"),
+            "{err}"
+        );
+        let bad_size = good.replace("height = 64", "height = 65");
+        let err = TrainConfig::from_toml(&bad_size, Path::new("run.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("model.height = 65"), "{err}");
+        let err = TrainConfig::preset("kity").unwrap_err().to_string();
+        assert!(err.contains("kity") && err.contains("kitti"), "{err}");
+    }
+
+    #[test]
+    fn learning_rates_halve_on_schedule() {
+        let c = TrainConfig::preset("kitti").unwrap();
+        assert_eq!(c.lr_factor(0), 1.0);
+        assert_eq!(c.lr_factor(3), 1.0);
+        assert_eq!(c.lr_factor(4), 0.5);
+        assert_eq!(c.lr_factor(9), 0.25);
+        assert_eq!(c.plane_lr_factor(6), 0.5);
+    }
+}

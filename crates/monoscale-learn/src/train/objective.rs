@@ -1,0 +1,319 @@
+//! The training objectives of the three stages, each a function from nets and a batch to the
+//! named loss terms (docs/architecture.md, "A training step"):
+//! - [`depth_pose_objective`]: the base loss of stage 1 (photometric reconstruction through
+//!   the warp with per-pixel minimum and auto-masking, inverse reconstruction, edge-aware
+//!   smoothness, depth and pose consistency), plus, in stage 3, the scale terms against the
+//!   frozen plane net's ground-plane fit with each sample's own known camera height;
+//! - [`plane_objective`]: stage 2, the plane net against planes fitted to the frozen depth in
+//!   the fixed lower-centre region.
+
+use burn::tensor::Tensor;
+use serde::{Deserialize, Serialize};
+
+use super::{TrainBatch, TrainError};
+use crate::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
+use crate::losses::{
+    LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, depth_consistency,
+    depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources, photometric_error,
+    plane_consistency, plane_region_prior, plane_regulariser, pose_consistency,
+    reconstruction_loss, translation_scaling_loss,
+};
+use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
+use crate::scale::{GroundPlane, fit_ground_plane};
+
+/// Which scale-recovery terms stage 3 adds (the paper's Table II ablation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScaleLosses {
+    /// The depth-scaling loss `L_DS`.
+    pub depth_scaling: bool,
+    /// The translation-scaling loss `L_TS`.
+    pub translation_scaling: bool,
+    /// The naive camera-height loss `L_cam`.
+    pub camera_height: bool,
+}
+
+impl ScaleLosses {
+    /// None: stage 1's base loss alone.
+    pub const NONE: Self = Self {
+        depth_scaling: false,
+        translation_scaling: false,
+        camera_height: false,
+    };
+    /// The paper's method: `L_DS` and `L_TS`.
+    pub const PAPER: Self = Self {
+        depth_scaling: true,
+        translation_scaling: true,
+        camera_height: false,
+    };
+
+    /// Parses `ds,ts`, `ds`, `ts`, `cam`, `none` (and any comma list of `ds`, `ts`, `cam`).
+    pub fn parse(text: &str) -> Result<Self, TrainError> {
+        let mut out = Self::NONE;
+        if text.trim() == "none" {
+            return Ok(out);
+        }
+        for part in text.split(',').map(str::trim) {
+            match part {
+                "ds" => out.depth_scaling = true,
+                "ts" => out.translation_scaling = true,
+                "cam" => out.camera_height = true,
+                _ => {
+                    return Err(TrainError::BadValue {
+                        what: "--scale-losses",
+                        value: text.to_string(),
+                        expected: "ds,ts | ds | ts | cam | none",
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Whether any scale term is on (then a plane net is needed).
+    pub fn any(self) -> bool {
+        self.depth_scaling || self.translation_scaling || self.camera_height
+    }
+}
+
+/// What a depth-pose step computed: the loss terms and, when a plane net took part, the
+/// plane fit on the target depth.
+#[derive(Debug, Clone)]
+pub struct DepthPoseLosses {
+    /// The weighted terms and their total.
+    pub terms: LossTerms,
+    /// The ground plane fitted to the target depth with the frozen plane net's mask.
+    pub plane: Option<GroundPlane>,
+}
+
+/// The stage-1/3 objective. `plane` (frozen, on any device; its mask is detached) is needed
+/// when `scale` has a term; it is also used for the logged scale factor when given.
+///
+/// Depth runs on the three frames of each sample (target, previous, next) in one batch, and
+/// egomotion on four pairs: (target, previous) and (target, next) for `T_source_target`, and
+/// the inverse pairs for `T_target_source`.
+pub fn depth_pose_objective(
+    depth: &DepthNet,
+    egomotion: &EgomotionNet,
+    plane: Option<&PlaneNet>,
+    batch: &TrainBatch,
+    loss: &LossConfig,
+    scale: ScaleLosses,
+    epoch: usize,
+) -> Result<DepthPoseLosses, TrainError> {
+    let b = batch.len;
+    let device = batch.targets.device();
+    let (flows, inverse_flows) = match (&batch.flows, &batch.inverse_flows) {
+        (Some(f), Some(i)) => (f.clone(), i.clone()),
+        _ => {
+            return Err(TrainError::BadValue {
+                what: "batch flows",
+                value: "missing".into(),
+                expected: "forward and inverse flows (FlowMode::ForwardAndInverse)",
+            });
+        }
+    };
+    // Depth of target, previous and next in one pass.
+    let [t_in, s0_in, s1_in] = [
+        batch.target_inputs.clone(),
+        batch.source_inputs[0].clone(),
+        batch.source_inputs[1].clone(),
+    ];
+    let out = depth.forward(Tensor::cat(
+        vec![t_in.clone(), s0_in.clone(), s1_in.clone()],
+        0,
+    ))?;
+    let depth_of = |i: usize| out.depth_m.clone().narrow(0, i * b, b); // [B, 1, H, W]
+    let (depth_t, depth_s) = (depth_of(0), [depth_of(1), depth_of(2)]);
+    // Poses: T_s0_t, T_s1_t, T_t_s0, T_t_s1.
+    let pose = egomotion.forward(
+        Tensor::cat(
+            vec![t_in.clone(), t_in.clone(), s0_in.clone(), s1_in.clone()],
+            0,
+        ),
+        Tensor::cat(vec![s0_in, s1_in, t_in.clone(), t_in.clone()], 0),
+        Tensor::cat(
+            vec![
+                flows[0].clone(),
+                flows[1].clone(),
+                inverse_flows[0].clone(),
+                inverse_flows[1].clone(),
+            ],
+            0,
+        ),
+    )?; // [4B, 6]
+    let transforms = se3_exp(pose); // [4B, 4, 4]
+    let transform = |i: usize| transforms.clone().narrow(0, i * b, b); // [B, 4, 4]
+    let forward = [transform(0), transform(1)];
+    let inverse = [transform(2), transform(3)];
+    let (k, inv_k) = (batch.k.clone(), batch.inv_k.clone());
+    let ssim = loss.ssim_weight;
+
+    // Forward reconstruction: each source warped into the target; the per-pixel minimum over
+    // sources, auto-masked against the unwarped sources.
+    let reprojections: Vec<Reprojection> = (0..2)
+        .map(|i| {
+            reproject(
+                depth_t.clone(),
+                forward[i].clone(),
+                k.clone(),
+                inv_k.clone(),
+            )
+        })
+        .collect();
+    let errors: Vec<Tensor<4>> = (0..2)
+        .map(|i| {
+            let warped = sample(batch.sources[i].clone(), &reprojections[i]);
+            photometric_error(batch.targets.clone(), warped, ssim)
+        })
+        .collect();
+    let identity: Vec<Tensor<4>> = (0..2)
+        .map(|i| photometric_error(batch.targets.clone(), batch.sources[i].clone(), ssim))
+        .collect();
+    let valid: Vec<Tensor<4>> = reprojections.iter().map(|r| r.valid.clone()).collect();
+    let (min_error, any_valid) = min_over_sources(errors, valid);
+    let min_identity = Tensor::cat(identity, 1).min_dim(1);
+    let mask = auto_mask(min_error.clone(), min_identity) * any_valid;
+    let reconstruction = reconstruction_loss(min_error, mask);
+
+    // Inverse reconstruction: the target warped into each source with the inverse pose.
+    let inverse_reconstruction = mean_of((0..2).map(|i| {
+        let r = reproject(
+            depth_s[i].clone(),
+            inverse[i].clone(),
+            k.clone(),
+            inv_k.clone(),
+        );
+        let warped = sample(batch.targets.clone(), &r);
+        let error = photometric_error(batch.sources[i].clone(), warped, ssim);
+        let identity = photometric_error(batch.sources[i].clone(), batch.targets.clone(), ssim);
+        let keep = auto_mask(error.clone(), identity) * r.valid;
+        masked_mean(error, keep)
+    }));
+
+    // Smoothness of all three disparity maps against their own images.
+    let images = Tensor::cat(
+        vec![
+            batch.targets.clone(),
+            batch.sources[0].clone(),
+            batch.sources[1].clone(),
+        ],
+        0,
+    );
+    let smoothness = edge_aware_smoothness(out.disparity.clone(), images);
+
+    // Depth consistency: the target depth carried into each source against the source depth
+    // sampled there; pose consistency: forward and inverse pose compose to the identity.
+    let depth_consistency_term = mean_of((0..2).map(|i| {
+        let r = &reprojections[i];
+        let sampled = sample(depth_s[i].clone(), r);
+        depth_consistency(r.depth_in_source_m.clone(), sampled, r.valid.clone())
+    }));
+    let pose_consistency_term =
+        mean_of((0..2).map(|i| pose_consistency(forward[i].clone(), inverse[i].clone())));
+
+    let mut terms = vec![
+        (LossTerm::Reconstruction, reconstruction),
+        (LossTerm::InverseReconstruction, inverse_reconstruction),
+        (LossTerm::Smoothness, smoothness),
+        (LossTerm::DepthConsistency, depth_consistency_term),
+        (LossTerm::PoseConsistency, pose_consistency_term),
+    ];
+
+    let plane_fit = match plane {
+        Some(plane_net) => {
+            let mask = Tensor::from_inner(plane_net.forward(t_in.inner())?.detach());
+            Some(fit_ground_plane(
+                mask,
+                depth_t.clone(),
+                inv_k.clone(),
+                &batch.camera_heights_m,
+            ))
+        }
+        None if scale.any() => {
+            return Err(TrainError::BadValue {
+                what: "scale losses",
+                value: "without a plane net".into(),
+                expected: "a plane net for L_DS, L_TS or L_cam",
+            });
+        }
+        None => None,
+    };
+    if let Some(ground) = &plane_fit {
+        if scale.depth_scaling {
+            terms.push((LossTerm::DepthScaling, depth_scaling_loss(depth_t, ground)));
+        }
+        if scale.translation_scaling {
+            let ts = mean_of(
+                forward
+                    .iter()
+                    .map(|t| translation_scaling_loss(translation_of(t.clone()), ground)),
+            );
+            terms.push((LossTerm::TranslationScaling, ts));
+        }
+        if scale.camera_height {
+            terms.push((LossTerm::CameraHeight, camera_height_loss(ground)));
+        }
+    }
+    Ok(DepthPoseLosses {
+        terms: LossTerms::new(loss, epoch, terms, &device),
+        plane: plane_fit,
+    })
+}
+
+/// The stage-2 objective: the plane net's mask on the target against a plane fitted (with
+/// equal weights) to the frozen depth inside the lower-centre region
+/// ([`plane_region_prior`]), `lambda_plane · L_plane + lambda_reg · L_reg`.
+pub fn plane_objective(
+    depth: &DepthNet,
+    plane: &PlaneNet,
+    batch: &TrainBatch,
+    loss: &LossConfig,
+    epoch: usize,
+) -> Result<LossTerms, TrainError> {
+    let device = batch.targets.device();
+    let [b, _, h, w] = batch.targets.dims();
+    let depth_m = Tensor::from_inner(
+        depth
+            .forward(batch.target_inputs.clone().inner())?
+            .depth_m
+            .detach(),
+    ); // [B, 1, H, W], a constant
+    let region = plane_region_prior(h, w, &device).expand([b, 1, h, w]);
+    let reference = fit_ground_plane(
+        region,
+        depth_m.clone(),
+        batch.inv_k.clone(),
+        &batch.camera_heights_m,
+    );
+    let mask = plane.forward(batch.target_inputs.clone())?; // [B, 1, H, W]
+    let terms = vec![
+        (
+            LossTerm::PlaneConsistency,
+            plane_consistency(mask.clone(), depth_m, batch.inv_k.clone(), &reference),
+        ),
+        (LossTerm::PlaneRegulariser, plane_regulariser(mask)),
+    ];
+    Ok(LossTerms::new(loss, epoch, terms, &device))
+}
+
+/// The mean of `[1]` tensors (at least one).
+fn mean_of(terms: impl Iterator<Item = Tensor<1>>) -> Tensor<1> {
+    let terms: Vec<Tensor<1>> = terms.collect();
+    let n = terms.len().max(1) as f32;
+    Tensor::cat(terms, 0).sum().div_scalar(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_loss_lists_parse() {
+        assert_eq!(ScaleLosses::parse("ds,ts").unwrap(), ScaleLosses::PAPER);
+        assert_eq!(ScaleLosses::parse("none").unwrap(), ScaleLosses::NONE);
+        let cam = ScaleLosses::parse("cam").unwrap();
+        assert!(cam.camera_height && !cam.depth_scaling && cam.any());
+        let err = ScaleLosses::parse("ds,xx").unwrap_err().to_string();
+        assert!(err.contains("ds,xx") && err.contains("ds,ts"), "{err}");
+    }
+}

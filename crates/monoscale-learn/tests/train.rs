@@ -1,0 +1,295 @@
+//! Training runs end to end on a tiny synthetic world: the three stages and their run
+//! folders, repeatability from a seed, the guard against non-finite steps, degenerate frames,
+//! the scale terms pulling the plane-fit factor toward 1, and clear errors for bad starts.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::{Device, Tensor};
+use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
+use monoscale_learn::checkpoint::load_checkpoint;
+use monoscale_learn::nets::DepthNet;
+use monoscale_learn::train::{
+    RunDir, ScaleLosses, Silent, Stage, TrainConfig, TrainOptions, Trainer, read_iteration_rows,
+    read_validation_rows,
+};
+
+/// A 3-sequence world (train, validation, test) of `frames` frames at 64 x 128.
+fn tiny_world(dir: &Path, frames: usize) -> PathBuf {
+    let root = dir.join("world");
+    let options = DatasetOptions {
+        out_dir: root.clone(),
+        world: WorldConfig {
+            width: 128,
+            height: 64,
+            frames,
+            ..WorldConfig::default()
+        },
+        sequences: 3,
+        seed: 7,
+        force: false,
+    };
+    write_dataset(&options, &|| {}).unwrap();
+    root
+}
+
+fn tiny() -> TrainConfig {
+    TrainConfig::preset("tiny").unwrap()
+}
+
+fn options(stage: Stage, world: &Path, out: &Path, config: TrainConfig) -> TrainOptions {
+    TrainOptions {
+        stage,
+        data: format!("synthetic:{}", world.display()),
+        out: out.to_path_buf(),
+        config,
+        init: None,
+        plane: None,
+        scale_losses: ScaleLosses::PAPER,
+        camera_height_m: None,
+    }
+}
+
+fn device() -> Device {
+    Device::flex().autodiff()
+}
+
+fn train(options: TrainOptions) -> Trainer {
+    let mut trainer = Trainer::start(options, &device()).unwrap();
+    trainer.run(&mut Silent).unwrap();
+    trainer
+}
+
+/// Every parameter value of a net.
+fn all_values<M: Module>(net: &M) -> Vec<f32> {
+    struct Collect(Vec<f32>);
+    impl ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.0
+                .extend(param.val().into_data().try_to_vec::<f32>().unwrap());
+        }
+    }
+    let mut c = Collect(Vec::new());
+    net.visit(&mut c);
+    c.0
+}
+
+#[test]
+fn three_stages_leave_complete_run_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 12);
+    let stage1 = dir.path().join("stage1");
+    train(options(Stage::DepthPose, &world, &stage1, tiny()));
+    let rows = read_iteration_rows(&stage1.join("metrics.jsonl")).unwrap();
+    assert_eq!(rows.len(), 5, "10 samples in batches of 2, one epoch");
+    assert!(rows.iter().all(|r| r.loss.is_some_and(f64::is_finite)));
+    assert!(rows[0].terms.contains_key("reconstruction"));
+    assert!(rows[0].terms.contains_key("pose_consistency"));
+    assert!(
+        rows.iter().all(|r| r.scale_mean.is_none()),
+        "no plane net in stage 1"
+    );
+    let validation = read_validation_rows(&stage1.join("metrics.jsonl")).unwrap();
+    assert_eq!(validation.len(), 1);
+    assert!(validation[0].best && validation[0].loss.is_some());
+    let run = RunDir::new(&stage1);
+    assert!(run.best_dir().join("depth.bpk").is_file());
+    let latest = run.latest_checkpoint().unwrap().unwrap();
+    assert!(latest.ends_with("iter-0000005"), "{}", latest.display());
+    assert!(latest.join("optim-egomotion.bpk").is_file());
+
+    let stage2 = dir.path().join("stage2");
+    let mut plane = options(Stage::Plane, &world, &stage2, tiny());
+    plane.init = Some(stage1.clone());
+    train(plane);
+    let rows = read_iteration_rows(&stage2.join("metrics.jsonl")).unwrap();
+    assert!(rows[0].terms.contains_key("plane_consistency"));
+    assert!(RunDir::new(&stage2).best_dir().join("plane.bpk").is_file());
+
+    let stage3 = dir.path().join("stage3");
+    let mut scaled = options(Stage::Scaled, &world, &stage3, tiny());
+    scaled.init = Some(stage1);
+    scaled.plane = Some(stage2);
+    train(scaled);
+    let rows = read_iteration_rows(&stage3.join("metrics.jsonl")).unwrap();
+    assert!(rows[0].terms.contains_key("depth_scaling"));
+    assert!(rows[0].terms.contains_key("translation_scaling"));
+    assert!(
+        rows.iter()
+            .all(|r| r.scale_mean.is_some_and(f64::is_finite))
+    );
+    // A scaled run carries all three nets, so it can be used on its own.
+    let best = RunDir::new(&stage3).best_dir();
+    for net in ["depth", "egomotion", "plane"] {
+        assert!(best.join(format!("{net}.bpk")).is_file(), "{net}");
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_loss_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 10);
+    let curve = |name: &str| {
+        let out = dir.path().join(name);
+        train(options(Stage::DepthPose, &world, &out, tiny()));
+        read_iteration_rows(&out.join("metrics.jsonl"))
+            .unwrap()
+            .into_iter()
+            .map(|r| r.loss.unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (curve("a"), curve("b"));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn a_non_finite_batch_is_skipped_and_changes_no_weight() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 8);
+    let out = dir.path().join("run");
+    let mut trainer =
+        Trainer::start(options(Stage::DepthPose, &world, &out, tiny()), &device()).unwrap();
+    let mut batch = trainer.first_batch().unwrap();
+    let before = all_values(trainer.depth_net().unwrap());
+    batch.targets = batch.targets.mul_scalar(f32::NAN);
+    let row = trainer.step(&batch, 0).unwrap();
+    assert!(row.skipped.is_some(), "{row:?}");
+    assert_eq!(row.bad_steps, 1);
+    assert_eq!(all_values(trainer.depth_net().unwrap()), before);
+    // A good batch afterwards is applied and resets the run of bad steps.
+    let good = trainer.first_batch().unwrap();
+    let row = trainer.step(&good, 0).unwrap();
+    assert!(row.skipped.is_none(), "{row:?}");
+    assert_ne!(all_values(trainer.depth_net().unwrap()), before);
+}
+
+#[test]
+fn black_and_identical_frames_keep_the_weights_finite() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, value) in [("black", 0u8), ("sky", 200u8)] {
+        let frames = dir.path().join(name);
+        std::fs::create_dir_all(&frames).unwrap();
+        for i in 0..6 {
+            let image = image::RgbImage::from_pixel(128, 64, image::Rgb([value, value, value]));
+            image.save(frames.join(format!("{i:06}.png"))).unwrap();
+        }
+        std::fs::write(
+            frames.join("camera.toml"),
+            "fx = 74.0\nfy = 123.0\ncx = 64.0\ncy = 32.0\ncamera_height_m = 1.7\nframe_rate_hz = 10.0\n",
+        )
+        .unwrap();
+        let out = dir.path().join(format!("run-{name}"));
+        let mut opts = options(Stage::DepthPose, &frames, &out, tiny());
+        opts.data = format!("folder:{}", frames.display());
+        train(opts);
+        let rows = read_iteration_rows(&out.join("metrics.jsonl")).unwrap();
+        assert!(!rows.is_empty());
+        assert!(rows.iter().all(|r| r.loss.is_none_or(f64::is_finite)));
+        let (_, depth): (_, DepthNet) =
+            load_checkpoint(&RunDir::new(&out).weights_dir().unwrap(), &Device::flex()).unwrap();
+        assert!(all_values(&depth).iter().all(|v| v.is_finite()), "{name}");
+    }
+}
+
+#[test]
+fn scale_terms_pull_the_scale_factor_toward_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 24);
+    let mut config = tiny();
+    config.schedule.max_iterations_per_epoch = 11;
+    let stage1 = dir.path().join("stage1");
+    train(options(Stage::DepthPose, &world, &stage1, config.clone()));
+    let stage2 = dir.path().join("stage2");
+    let mut plane = options(Stage::Plane, &world, &stage2, config.clone());
+    plane.init = Some(stage1.clone());
+    train(plane);
+    // Stage 3 with larger steps than the preset's so that a CI-sized run shows the pull. The
+    // tiny nets learn no depth structure in 11 iterations: this checks the mechanism (the
+    // factor moves toward 1, here from about 0.47), not metric depth, which the demo and the
+    // experiments judge against exact depth.
+    config.optim.lr_depth = 2e-3;
+    config.optim.lr_egomotion = 2e-3;
+    config.schedule.scaled_epochs = 3;
+    let stage3 = dir.path().join("stage3");
+    let mut scaled = options(Stage::Scaled, &world, &stage3, config);
+    scaled.init = Some(stage1);
+    scaled.plane = Some(stage2);
+    train(scaled);
+    let rows = read_iteration_rows(&stage3.join("metrics.jsonl")).unwrap();
+    let s: Vec<f64> = rows.iter().map(|r| r.scale_mean.unwrap()).collect();
+    let start = (s[0] - 1.0).abs();
+    let end = s[s.len() - 3..]
+        .iter()
+        .map(|v| (v - 1.0).abs())
+        .sum::<f64>()
+        / 3.0;
+    assert!(start > 0.1, "the unscaled start should be off: {s:?}");
+    assert!(end < 0.5 * start, "|s - 1| from {start} to {end}: {s:?}");
+}
+
+#[test]
+fn bad_starts_are_clear_errors_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 8);
+    let stage1 = dir.path().join("stage1");
+    train(options(Stage::DepthPose, &world, &stage1, tiny()));
+    let error = |opts: TrainOptions| match Trainer::start(opts, &device()) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e.to_string(),
+    };
+
+    // --init pointing at a run of another stage.
+    let stage2 = dir.path().join("stage2");
+    let mut plane = options(Stage::Plane, &world, &stage2, tiny());
+    plane.init = Some(stage1.clone());
+    train(plane);
+    let mut wrong = options(Stage::Scaled, &world, &dir.path().join("x"), tiny());
+    wrong.init = Some(stage2.clone());
+    let err = error(wrong);
+    assert!(
+        err.contains("`plane` run") && err.contains("stage2"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("x").exists(),
+        "nothing written by a failed start"
+    );
+
+    // A camera height that is not above the ground.
+    let mut low = options(Stage::DepthPose, &world, &dir.path().join("y"), tiny());
+    low.camera_height_m = Some(0.0);
+    let err = error(low);
+    assert!(err.contains("--camera-height = 0"), "{err}");
+
+    // A folder that already holds a run is not overwritten.
+    let before = std::fs::read(stage1.join("metrics.jsonl")).unwrap();
+    let err = error(options(Stage::DepthPose, &world, &stage1, tiny()));
+    assert!(err.contains("already holds a run"), "{err}");
+    assert_eq!(std::fs::read(stage1.join("metrics.jsonl")).unwrap(), before);
+
+    // A data folder without images.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(
+        empty.join("camera.toml"),
+        "fx = 74.0\nfy = 123.0\ncx = 64.0\ncy = 32.0\ncamera_height_m = 1.7\nframe_rate_hz = 10.0\n",
+    )
+    .unwrap();
+    let mut no_images = options(Stage::DepthPose, &world, &dir.path().join("z"), tiny());
+    no_images.data = format!("folder:{}", empty.display());
+    let err = error(no_images);
+    assert!(err.contains("empty"), "{err}");
+    assert!(!dir.path().join("z").exists());
+
+    // A data source of an unknown kind.
+    let mut unknown = options(Stage::DepthPose, &world, &dir.path().join("w"), tiny());
+    unknown.data = "kitty:/nowhere".into();
+    let err = error(unknown);
+    assert!(
+        err.contains("kitty:/nowhere") && err.contains("synthetic:DIR"),
+        "{err}"
+    );
+}
