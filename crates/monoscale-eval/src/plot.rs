@@ -356,6 +356,76 @@ pub fn plot_scale_factors(rows: &[ScaleFactorRow], dir: &Path) -> Result<Vec<Pat
     save(&ScaleFigure { sequences }, dir, "scale_factor")
 }
 
+/// One panel of [`plot_curves`]: named lines over a shared x axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurvePanel {
+    /// The panel's y-axis label.
+    pub y_desc: String,
+    /// `(label, points)` per line.
+    pub lines: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+struct CurvesFigure {
+    title: String,
+    x_desc: String,
+    panels: Vec<CurvePanel>,
+}
+
+const LINE_COLOURS: [RGBColor; 6] = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
+
+impl Figure for CurvesFigure {
+    fn size(&self) -> (u32, u32) {
+        let rows = self.panels.len().div_ceil(2).max(1) as u32;
+        (1200, 60 + 320 * rows)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let root = root.titled(&self.title, (FONT, 22))?;
+        let rows = self.panels.len().div_ceil(2).max(1);
+        let cells = root.split_evenly((rows, 2));
+        for (cell, panel) in cells.iter().zip(&self.panels) {
+            let all = || panel.lines.iter().flat_map(|(_, p)| p.iter());
+            let ranges = (
+                padded_range(all().map(|p| p.0)),
+                padded_range(all().map(|p| p.1)),
+            );
+            let mut chart = chart(
+                &cell.margin(10, 10, 10, 20),
+                ranges,
+                (&self.x_desc, &panel.y_desc),
+            )?;
+            for (i, (label, points)) in panel.lines.iter().enumerate() {
+                let colour = LINE_COLOURS[i % LINE_COLOURS.len()].to_rgba();
+                labelled_line(&mut chart, points, colour, 1, label.clone())?;
+            }
+            if panel.lines.len() > 1 {
+                legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Writes `NAME.{png,svg}`: panels of line plots (two per row) over one x axis, for curves
+/// such as training losses and the scale factor over iterations.
+pub fn plot_curves(
+    title: &str,
+    x_desc: &str,
+    panels: Vec<CurvePanel>,
+    dir: &Path,
+    name: &str,
+) -> Result<Vec<PathBuf>, EvalError> {
+    let figure = CurvesFigure {
+        title: title.to_string(),
+        x_desc: x_desc.to_string(),
+        panels,
+    };
+    save(&figure, dir, name)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,6 +7,7 @@ mod data;
 mod demo;
 mod eval;
 mod synth;
+mod train;
 
 use std::process::ExitCode;
 
@@ -34,6 +35,8 @@ enum Command {
     Bench(bench::BenchCommand),
     /// Render the built-in synthetic dataset (KITTI odometry layout, exact depth and poses).
     Synth(synth::SynthArgs),
+    /// Train one of the paper's three stages (depth-pose, plane, scaled), or resume a run.
+    Train(train::TrainArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -43,6 +46,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Bench(command) => bench::run(command),
         Command::Synth(args) => synth::run(args),
+        Command::Train(args) => train::run(args),
     }
 }
 
