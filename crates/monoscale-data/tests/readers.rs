@@ -82,7 +82,8 @@ fn kitti_odometry_reads_both_cameras_with_scaled_intrinsics_poses_and_depth() {
     let sx = f64::from(TRAIN.width) / f64::from(NATIVE.0);
     let sy = f64::from(TRAIN.height) / f64::from(NATIVE.1);
     assert!((cam2.intrinsics.fx - 718.856 * sx).abs() < 1e-9);
-    assert!((cam2.intrinsics.cy - 185.2157 * sy).abs() < 1e-9);
+    // Pixel centres at integers: c -> (c + 1/2) s - 1/2.
+    assert!((cam2.intrinsics.cy - ((185.2157 + 0.5) * sy - 0.5)).abs() < 1e-9);
     assert_eq!(cam2.samples().len(), 3);
     assert_eq!(cam2.samples()[0].target, 1);
     assert_eq!(cam2.pairs().len(), 4);

@@ -280,37 +280,61 @@ pub fn evaluate_depth_pairs(
     pairs: &[(PathBuf, PathBuf)],
     options: &DepthOptions,
 ) -> Result<DepthReport, EvalError> {
+    evaluate_images(pairs.len(), options, |i, factor| {
+        let (gt_path, pred_path) = &pairs[i];
+        let (gt, pred) = (read_depth(gt_path)?, read_depth(pred_path)?);
+        image_result(&gt, &pred, factor, options, (gt_path, pred_path))
+    })
+}
+
+/// Scores in-memory (ground truth, prediction) maps, for predictions that never touch the
+/// disk (a run's nets evaluated directly); the same rules as [`evaluate_depth_pairs`].
+pub fn evaluate_depth_maps(
+    pairs: &[(DepthMap, DepthMap)],
+    options: &DepthOptions,
+) -> Result<DepthReport, EvalError> {
+    evaluate_images(pairs.len(), options, |i, factor| {
+        let (gt, pred) = &pairs[i];
+        let names = (Path::new("ground truth"), Path::new("prediction"));
+        image_result(gt, pred, factor, options, names)
+    })
+}
+
+/// Checks the options, scores `count` images with `score(index, factor)` (`None` asks for the
+/// median ratio) and averages.
+fn evaluate_images(
+    count: usize,
+    options: &DepthOptions,
+    mut score: impl FnMut(usize, Option<f64>) -> Result<ImageDepthResult, EvalError>,
+) -> Result<DepthReport, EvalError> {
     options.check()?;
-    if pairs.is_empty() {
+    if count == 0 {
         return Err(EvalError::Invalid(
             "no depth images to evaluate".to_string(),
         ));
     }
     if let DepthScaling::Given(factors) = &options.scaling
-        && factors.len() != pairs.len()
+        && factors.len() != count
     {
         return Err(EvalError::Invalid(format!(
-            "{} scale factors given for {} images",
+            "{} scale factors given for {count} images",
             factors.len(),
-            pairs.len()
         )));
     }
-    let mut results = Vec::with_capacity(pairs.len());
-    for (i, (gt_path, pred_path)) in pairs.iter().enumerate() {
+    let mut results = Vec::with_capacity(count);
+    for i in 0..count {
         let factor = match &options.scaling {
             DepthScaling::None => Some(1.0),
             DepthScaling::Median => None,
             DepthScaling::Given(factors) => Some(factors[i]),
         };
-        let (gt, pred) = (read_depth(gt_path)?, read_depth(pred_path)?);
-        results.push(image_result(
-            &gt,
-            &pred,
-            factor,
-            options,
-            (gt_path, pred_path),
-        )?);
+        results.push(score(i, factor)?);
     }
+    Ok(mean_report(&results, options))
+}
+
+/// The mean of per-image results.
+fn mean_report(results: &[ImageDepthResult], options: &DepthOptions) -> DepthReport {
     let n = results.len() as f64;
     let mean = |f: fn(&DepthMetrics) -> f64| results.iter().map(|r| f(&r.metrics)).sum::<f64>() / n;
     let factor_mean = results.iter().map(|r| r.scale_factor).sum::<f64>() / n;
@@ -319,7 +343,7 @@ pub fn evaluate_depth_pairs(
         .map(|r| (r.scale_factor - factor_mean).powi(2))
         .sum::<f64>()
         / n;
-    Ok(DepthReport {
+    DepthReport {
         metrics: DepthMetrics {
             abs_rel: mean(|m| m.abs_rel),
             sq_rel: mean(|m| m.sq_rel),
@@ -333,7 +357,7 @@ pub fn evaluate_depth_pairs(
         scaling: options.scaling.name(),
         scale_factor_mean: factor_mean,
         scale_factor_std: factor_var.sqrt(),
-    })
+    }
 }
 
 /// Pairs `gt_dir` with `pred_dir` by file stem ([`pair_depth_files`]) and scores every pair.

@@ -31,7 +31,7 @@ mod segments;
 pub use align::{Alignment, align_trajectory};
 pub use depth::{
     DepthMetrics, DepthOptions, DepthReport, DepthScaling, ImageDepthResult, depth_metrics,
-    evaluate_depth_dirs, evaluate_depth_pairs, garg_crop,
+    evaluate_depth_dirs, evaluate_depth_maps, evaluate_depth_pairs, garg_crop,
 };
 pub use depth_factors::{
     ImageScaleFactor, factors_for_pairs, parse_image_scale_factors, read_image_scale_factors,

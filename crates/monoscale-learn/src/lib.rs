@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod conv;
 pub mod device;
 pub mod geometry;
+pub mod infer;
 pub mod losses;
 pub mod nets;
 pub mod norm;

@@ -24,6 +24,8 @@ enum EvalCommand {
     Depth(DepthArgs),
     /// Mean and standard deviation of per-frame scale factors (CSV `sequence,frame,scale_factor`).
     Scale(ScaleArgs),
+    /// A training run's nets alone on a synthetic sequence, against its exact depth and road.
+    Run(crate::eval_run::RunArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -154,6 +156,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         EvalCommand::Odometry(a) => odometry(a),
         EvalCommand::Depth(a) => depth(a),
         EvalCommand::Scale(a) => scale(a),
+        EvalCommand::Run(a) => crate::eval_run::run(a),
     }
 }
 

@@ -6,6 +6,7 @@ mod bench;
 mod data;
 mod demo;
 mod eval;
+mod eval_run;
 mod synth;
 mod train;
 

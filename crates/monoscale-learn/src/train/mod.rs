@@ -21,6 +21,6 @@ pub use config::{DataConfig, ModelConfig, OptimConfig, PRESETS, ScheduleConfig, 
 pub use error::TrainError;
 pub use metrics::{IterationRow, ValidationRow, read_iteration_rows, read_validation_rows};
 pub use objective::{DepthPoseLosses, ScaleLosses, depth_pose_objective, plane_objective};
-pub use run_dir::{Progress, RUN_FORMAT, RunDir, RunInfo};
+pub use run_dir::{Progress, RUN_FORMAT, RunDir, RunInfo, load_net};
 pub use source::{DataSource, OpenedSource};
 pub use trainer::{RunSummary, Silent, Stage, TrainObserver, TrainOptions, Trainer};

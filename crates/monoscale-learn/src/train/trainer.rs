@@ -166,8 +166,7 @@ impl Trainer {
             options.stage,
             options.camera_height_m,
         )?;
-        device.seed(options.config.seed);
-        let nets = initial_nets(&options, device)?;
+        let nets = seeded_initial_nets(&options, device)?;
         let config = options.config;
         let info = RunInfo {
             format: RUN_FORMAT,
@@ -205,7 +204,6 @@ impl Trainer {
                 read_progress(&dir)?,
             ),
             None => {
-                device.seed(config.seed);
                 let options = TrainOptions {
                     stage: info.stage,
                     data: info.data.clone(),
@@ -216,7 +214,7 @@ impl Trainer {
                     scale_losses: info.scale_losses,
                     camera_height_m: info.camera_height_m,
                 };
-                (initial_nets(&options, device)?, Progress::START)
+                (seeded_initial_nets(&options, device)?, Progress::START)
             }
         };
         truncate_metrics(&run.metrics_path(), &progress)?;
@@ -718,6 +716,18 @@ fn loaders(
         Some(Loader::new(opened.validation, plain)?)
     };
     Ok((train, validation))
+}
+
+/// [`initial_nets`] with the device's generator seeded from the config first. The seed and
+/// the draws happen under one process-wide lock, so two runs started at once in one process
+/// (tests, a sweep) each get the weights of their own seed.
+fn seeded_initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainError> {
+    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = INIT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    device.seed(options.config.seed);
+    initial_nets(options, device)
 }
 
 /// The nets of a new run: fresh ones for what it trains, the start run's for the rest.

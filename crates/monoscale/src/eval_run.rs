@@ -1,0 +1,210 @@
+//! `monoscale eval run`: a training run's nets alone on a sequence of the synthetic world,
+//! scored against its exact ground truth: depth with no scaling, with the camera-height scale
+//! factor and with median scaling; the plane mask's IoU with the exact road; the scale factor's
+//! mean and spread.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use clap::Args;
+use monoscale_data::depth::read_depth_png;
+use monoscale_data::image_buf::ImageF32;
+use monoscale_data::resize::Resolution;
+use monoscale_data::sample::{FrameCheck, SequenceOptions};
+use monoscale_data::synth::{DatasetManifest, open_synthetic};
+use monoscale_eval::{DepthMap, DepthOptions, DepthReport, DepthScaling, evaluate_depth_maps};
+use monoscale_learn::device::DeviceSpec;
+use monoscale_learn::infer::RunModel;
+use serde::Serialize;
+
+/// Frames per forward pass.
+const BATCH: usize = 8;
+/// A mask value above this counts as ground for the IoU.
+const MASK_THRESHOLD: f32 = 0.5;
+
+/// Arguments of `monoscale eval run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The training run folder.
+    #[arg(long)]
+    run: PathBuf,
+    /// A synthetic dataset written by `monoscale synth` at the run's image size.
+    #[arg(long)]
+    data: PathBuf,
+    /// The sequence number (default: the dataset's first test sequence).
+    #[arg(long)]
+    sequence: Option<u32>,
+    /// Score at most this many frames (0: all).
+    #[arg(long, default_value_t = 0)]
+    frames: usize,
+    /// The device: cpu, cuda:N or wgpu.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+/// What `eval run` prints (JSON).
+#[derive(Debug, Serialize)]
+pub struct RunEvaluation {
+    /// The run folder.
+    pub run: PathBuf,
+    /// The sequence scored.
+    pub sequence: u32,
+    /// Frames scored.
+    pub frames: usize,
+    /// Depth as predicted, metres.
+    pub depth_none: DepthReport,
+    /// Depth times each frame's camera-height scale factor (runs with a plane net).
+    pub depth_camera_height: Option<DepthReport>,
+    /// Depth median-scaled per frame (the up-to-scale quality).
+    pub depth_median: DepthReport,
+    /// Mean over frames of `median(exact) / median(predicted)`: 1 for metric depth.
+    pub gt_over_pred_median: f64,
+    /// Frames whose plane fit found a plane (the scale factor is averaged over these).
+    pub scale_valid_frames: usize,
+    /// Intersection over union of `mask > 0.5` with the exact road, pooled over frames.
+    pub plane_iou: Option<f64>,
+    /// Mean of the per-frame scale factors `s = h_known / ĥ`.
+    pub scale_mean: Option<f64>,
+    /// Standard deviation of the per-frame scale factors.
+    pub scale_std: Option<f64>,
+}
+
+/// Runs `monoscale eval run` and prints its JSON.
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let device = args.device.parse::<DeviceSpec>()?.device()?;
+    let evaluation = evaluate_run(&args.run, &args.data, args.sequence, args.frames, &device)?;
+    println!("{}", serde_json::to_string_pretty(&evaluation)?);
+    Ok(())
+}
+
+/// Scores the nets of `run` on `sequence` (default: the first test sequence) of the synthetic
+/// dataset at `data`.
+pub fn evaluate_run(
+    run: &Path,
+    data: &Path,
+    sequence: Option<u32>,
+    max_frames: usize,
+    device: &burn::tensor::Device,
+) -> anyhow::Result<RunEvaluation> {
+    let model = RunModel::load(run, device)?;
+    let (h, w) = model.size();
+    let manifest_path = data.join("world.toml");
+    let manifest = DatasetManifest::read(&manifest_path)?;
+    if (
+        manifest.world.height as usize,
+        manifest.world.width as usize,
+    ) != (h, w)
+    {
+        bail!(
+            "{}: the world is {}x{}, the run's nets take {h}x{w}: render it at the run's size",
+            manifest_path.display(),
+            manifest.world.width,
+            manifest.world.height
+        );
+    }
+    let number = match sequence {
+        Some(n) => n,
+        None => manifest
+            .split
+            .test
+            .first()
+            .context("the dataset has no test sequence: give --sequence")?
+            .parse()
+            .context("test sequence name")?,
+    };
+    let options = SequenceOptions {
+        resolution: Resolution {
+            width: w as u32,
+            height: h as u32,
+        },
+        skip_bad_frames: false,
+        check: FrameCheck::Header,
+        camera_height_m: None,
+    };
+    let seq = open_synthetic(data, number, 2, &options)?;
+    let count = match max_frames {
+        0 => seq.frames.len(),
+        n => n.min(seq.frames.len()),
+    };
+    let ground_dir = data.join("ground").join(format!("{number:02}"));
+    let (mut pairs, mut factors) = (Vec::with_capacity(count), Vec::new());
+    let (mut intersection, mut union) = (0usize, 0usize);
+    for start in (0..count).step_by(BATCH) {
+        let positions: Vec<usize> = (start..(start + BATCH).min(count)).collect();
+        let images: Vec<ImageF32> = positions
+            .iter()
+            .map(|&p| Ok(ImageF32::from_rgb8(&seq.load_frame(p)?)))
+            .collect::<anyhow::Result<_>>()?;
+        let refs: Vec<&ImageF32> = images.iter().collect();
+        let predictions = model.predict(&refs, &seq.intrinsics, seq.camera_height_m)?;
+        for (&p, prediction) in positions.iter().zip(predictions) {
+            let frame = &seq.frames[p];
+            let depth_path = frame
+                .depth_path
+                .as_ref()
+                .with_context(|| format!("frame {}: no exact depth in the dataset", frame.index))?;
+            let exact = read_depth_png(depth_path)?;
+            let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
+            pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
+            if let Some(s) = prediction.scale_factor {
+                factors.push(s);
+            }
+            if let Some(mask) = &prediction.plane_mask {
+                let ground = ground_mask(&ground_dir.join(format!("{:06}.png", frame.index)))?;
+                for (m, g) in mask.iter().zip(&ground) {
+                    let (m, g) = (*m > MASK_THRESHOLD, *g);
+                    intersection += usize::from(m && g);
+                    union += usize::from(m || g);
+                }
+            }
+        }
+    }
+    let depth_options = |scaling| DepthOptions {
+        scaling,
+        garg_crop: false,
+        ..DepthOptions::default()
+    };
+    let depth_none = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::None))?;
+    let depth_median = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::Median))?;
+    // Camera-height scaling needs a factor for every frame.
+    let depth_camera_height = if !factors.is_empty() && factors.len() == pairs.len() {
+        Some(evaluate_depth_maps(
+            &pairs,
+            &depth_options(DepthScaling::Given(factors.clone())),
+        )?)
+    } else {
+        None
+    };
+    let (scale_mean, scale_std) = mean_std(&factors);
+    Ok(RunEvaluation {
+        run: run.to_path_buf(),
+        sequence: number,
+        frames: pairs.len(),
+        gt_over_pred_median: depth_median.scale_factor_mean,
+        scale_valid_frames: factors.len(),
+        depth_none,
+        depth_camera_height,
+        depth_median,
+        plane_iou: (union > 0).then(|| intersection as f64 / union as f64),
+        scale_mean,
+        scale_std,
+    })
+}
+
+/// The exact road mask of one frame (255 = road).
+fn ground_mask(path: &Path) -> anyhow::Result<Vec<bool>> {
+    let image = image::open(path)
+        .with_context(|| format!("reading the road mask {}", path.display()))?
+        .to_luma8();
+    Ok(image.pixels().map(|p| p.0[0] > 127).collect())
+}
+
+fn mean_std(values: &[f64]) -> (Option<f64>, Option<f64>) {
+    if values.is_empty() {
+        return (None, None);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (Some(mean), Some(var.sqrt()))
+}
