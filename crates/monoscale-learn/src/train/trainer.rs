@@ -19,7 +19,7 @@ use super::run_dir::{
     read_progress, save_net, write_progress,
 };
 use super::{DataSource, TrainBatch, TrainConfig, TrainError};
-use crate::checkpoint::checkpoint_paths;
+use crate::checkpoint::{Checkpointed, checkpoint_paths};
 use crate::losses::{LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::optim::FusedAdamConfig;
@@ -733,10 +733,7 @@ fn seeded_initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, 
 /// The nets of a new run: fresh ones for what it trains, the start run's for the rest.
 fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainError> {
     let config = &options.config;
-    let adam = FusedAdamConfig::new()
-        .with_beta_1(config.optim.beta_1)
-        .with_beta_2(config.optim.beta_2)
-        .with_epsilon(config.optim.epsilon);
+    let adam = adam(config);
     let init_dir = || -> Result<(RunInfo, PathBuf), TrainError> {
         let path = options.init.as_ref().ok_or_else(|| TrainError::BadValue {
             what: "--init",
@@ -843,53 +840,69 @@ fn trained_slot<N>(net: N, adam: &FusedAdamConfig) -> Slot<N> {
     }
 }
 
-/// The nets (and optimiser states) of a checkpoint, for resuming.
+/// The nets (and optimiser states) of a checkpoint, for resuming; a net the stage needs and
+/// the checkpoint lacks is an error naming the folder.
 fn checkpoint_nets(
     dir: &Path,
     stage: Stage,
     config: &TrainConfig,
     device: &Device,
 ) -> Result<Nets, TrainError> {
-    let adam = FusedAdamConfig::new()
+    let adam = adam(config);
+    let trains_depth = stage != Stage::Plane;
+    Ok(Nets {
+        depth: load_slot(dir, &config.depth_net(), trains_depth, true, &adam, device)?,
+        egomotion: load_slot(
+            dir,
+            &config.egomotion_net(),
+            true,
+            stage != Stage::Plane,
+            &adam,
+            device,
+        )?,
+        plane: load_slot(
+            dir,
+            &config.plane_net(),
+            stage == Stage::Plane,
+            stage == Stage::Plane,
+            &adam,
+            device,
+        )?,
+    })
+}
+
+/// One net of a checkpoint (with its optimiser state when it `trains`); `None` when the
+/// checkpoint has none and it is not `required`.
+fn load_slot<N: Checkpointed>(
+    dir: &Path,
+    config: &N::Config,
+    trains: bool,
+    required: bool,
+    adam: &FusedAdamConfig,
+    device: &Device,
+) -> Result<Option<Slot<N>>, TrainError> {
+    if !checkpoint_paths::<N>(dir).1.is_file() {
+        if required {
+            return Err(TrainError::BadRun {
+                path: dir.to_path_buf(),
+                message: format!("checkpoint without the {} net this stage needs", N::NAME),
+            });
+        }
+        return Ok(None);
+    }
+    let net = load_net::<N>(dir, config, device)?;
+    let optim = if trains {
+        Some(load_optim::<N>(dir, adam.init())?)
+    } else {
+        None
+    };
+    Ok(Some(Slot { net, optim }))
+}
+
+/// Adam as the config sets it.
+fn adam(config: &TrainConfig) -> FusedAdamConfig {
+    FusedAdamConfig::new()
         .with_beta_1(config.optim.beta_1)
         .with_beta_2(config.optim.beta_2)
-        .with_epsilon(config.optim.epsilon);
-    let has = |name: &str| dir.join(format!("{name}.bpk")).is_file();
-    let trains_depth = stage != Stage::Plane;
-    let depth = if has("depth") {
-        let net = load_net::<DepthNet>(dir, &config.depth_net(), device)?;
-        let optim = if trains_depth {
-            Some(load_optim::<DepthNet>(dir, adam.init())?)
-        } else {
-            None
-        };
-        Some(Slot { net, optim })
-    } else {
-        None
-    };
-    let egomotion = if has("egomotion") {
-        let net = load_net::<EgomotionNet>(dir, &config.egomotion_net(), device)?;
-        Some(Slot {
-            net,
-            optim: Some(load_optim::<EgomotionNet>(dir, adam.init())?),
-        })
-    } else {
-        None
-    };
-    let plane = if has("plane") {
-        let net = load_net::<PlaneNet>(dir, &config.plane_net(), device)?;
-        let optim = if stage == Stage::Plane {
-            Some(load_optim::<PlaneNet>(dir, adam.init())?)
-        } else {
-            None
-        };
-        Some(Slot { net, optim })
-    } else {
-        None
-    };
-    Ok(Nets {
-        depth,
-        egomotion,
-        plane,
-    })
+        .with_epsilon(config.optim.epsilon)
 }
