@@ -21,7 +21,7 @@ use monoscale_learn::nets::{
     DepthNet, DepthNetConfig, EgomotionNet, EgomotionNetConfig, ResNet18EncoderConfig,
     load_imagenet_weights, trainable_param_count,
 };
-use monoscale_learn::optim::FusedAdamConfig;
+use monoscale_ops::optim::FusedAdamConfig;
 use serde_json::{Value, json};
 
 /// What to benchmark.

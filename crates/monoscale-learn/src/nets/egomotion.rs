@@ -12,8 +12,9 @@ use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, scaled_width, stack_egomotion_input};
-use crate::conv::{self, Activation};
-use crate::norm;
+use monoscale_ops::activation::Activation;
+use monoscale_ops::conv;
+use monoscale_ops::norm;
 
 /// Kernel sizes of the 7 blocks.
 const KERNELS: [usize; 7] = [7, 5, 3, 3, 3, 3, 3];

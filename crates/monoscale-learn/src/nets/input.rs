@@ -1,17 +1,11 @@
-//! The one place where images are normalised for the networks (shared/DESIGN.md,
-//! "Conventions": images are f32 in [0, 1]; `(x - 0.45) / 0.22` happens at the net input only),
-//! the egomotion net's stacked input, and the shape check every net runs on its inputs.
+//! The one place where images are normalised for the networks (docs/architecture.md,
+//! "Units and frames": images are f32 in [0, 1]; `(x - 0.45) / 0.22` happens at the net input
+//! only), the egomotion net's stacked input, and the shape check every net runs on its inputs.
 
-use burn::backend::TensorMetadata;
-use burn::backend::tensor::FloatTensor;
-use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
-use burn::tensor::{DType, Tensor};
-use burn_flex::FlexTensor;
-use rayon::prelude::*;
+use burn::tensor::Tensor;
+use monoscale_ops::stack::normalize_two_and_concat;
 
 use super::NetError;
-use crate::flex_values::{f32_values, from_values};
-use crate::zeros::zeros;
 
 /// Mean subtracted from every image channel at the network input.
 pub const IMAGE_MEAN: f64 = 0.45;
@@ -27,84 +21,13 @@ pub fn normalize_image(image: Tensor<4>) -> Tensor<4> {
 }
 
 /// The egomotion net's input: the normalised target and source images and the flow between
-/// them, stacked on the channels. On Flex without autodiff one parallel pass writes the stack
-/// (burn's two normalisations and concatenation took 0.6 ms on the calling thread at
-/// 192x640); elsewhere burn's ops, with the same values.
+/// them, stacked on the channels (one parallel pass on Flex, `monoscale_ops::stack`).
 ///
 /// # Shapes
 /// `target`, `source`: `[B, 3, H, W]`, `flow`: `[B, 2, H, W]` (checked by the caller);
 /// returns `[B, 8, H, W]`.
 pub fn stack_egomotion_input(target: Tensor<4>, source: Tensor<4>, flow: Tensor<4>) -> Tensor<4> {
-    let inputs = [&target, &source, &flow];
-    let on_flex = matches!(
-        target.device().inner().as_dispatch(),
-        DispatchDevice::Flex(_)
-    );
-    let plain = inputs
-        .iter()
-        .all(|t| t.dtype() == DType::F32 && !t.device().is_autodiff());
-    if on_flex && plain {
-        let out = <Dispatch as InputStackBackend>::stack_egomotion_input(
-            target.into_dispatch(),
-            source.into_dispatch(),
-            flow.into_dispatch(),
-        );
-        return Tensor::from_dispatch(out);
-    }
-    Tensor::cat(
-        vec![normalize_image(target), normalize_image(source), flow],
-        1,
-    )
-}
-
-/// Backends that stack the egomotion input in one pass ([`stack_egomotion_input`]). Flex
-/// only: the op has no backward step (the inputs are data), and the caller takes burn's ops
-/// on autodiff devices.
-#[backend_extension(Flex)]
-pub trait InputStackBackend: Backend {
-    /// `[normalise(target), normalise(source), flow]` on the channels.
-    ///
-    /// # Shapes
-    /// `target`, `source`: `[B, 3, H, W]`, `flow`: `[B, 2, H, W]`; returns `[B, 8, H, W]`.
-    fn stack_egomotion_input(
-        target: FloatTensor<Self>,
-        source: FloatTensor<Self>,
-        flow: FloatTensor<Self>,
-    ) -> FloatTensor<Self>;
-}
-
-impl InputStackBackend for Flex {
-    fn stack_egomotion_input(
-        target: FlexTensor,
-        source: FlexTensor,
-        flow: FlexTensor,
-    ) -> FlexTensor {
-        let [batch, _, h, w] = flow.shape().dims();
-        let plane = h * w;
-        let (target, source, flow) = (f32_values(&target), f32_values(&source), f32_values(&flow));
-        let mut out = zeros(batch * 8 * plane);
-        out.par_chunks_mut(plane.max(1))
-            .enumerate()
-            .for_each(|(index, dst)| {
-                let (b, channel) = (index / 8, index % 8);
-                match channel {
-                    0..3 => normalize_plane(&target[(3 * b + channel) * plane..][..plane], dst),
-                    3..6 => normalize_plane(&source[(3 * b + channel - 3) * plane..][..plane], dst),
-                    _ => dst.copy_from_slice(&flow[(2 * b + channel - 6) * plane..][..plane]),
-                }
-            });
-        from_values(out, [batch, 8, h, w])
-    }
-}
-
-simd_kernel! {
-    /// `dst = (src − mean) / std`, the same two f32 operations as [`normalize_image`].
-    fn normalize_plane(src: &[f32], dst: &mut [f32]) {
-        let (mean, std) = (IMAGE_MEAN as f32, IMAGE_STD as f32);
-        for (d, s) in dst.iter_mut().zip(src) {
-            *d = (*s - mean) / std;
-        }
-    }
+    normalize_two_and_concat(target, source, flow, IMAGE_MEAN, IMAGE_STD)
 }
 
 /// Checks that `tensor` is `[B, channels, height, width]` for some batch size B ≥ 1.

@@ -8,7 +8,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::resnet::{EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig};
 use super::unet::{ReflectConv3x3, UNetDecoder};
-use crate::conv::Activation;
+use monoscale_ops::activation::Activation;
 
 /// Configuration of [`PlaneDecoder`]; its widths all come from the encoder.
 #[derive(Config, Debug)]

@@ -11,9 +11,10 @@ use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, normalize_image, scaled_width};
-use crate::conv::{self, Activation};
-use crate::norm;
-use crate::pool::{PoolSpec, max_pool2d};
+use monoscale_ops::activation::{Activation, activate};
+use monoscale_ops::conv;
+use monoscale_ops::norm;
+use monoscale_ops::pool::{PoolSpec, max_pool2d};
 
 /// Output widths of the stem and of `layer1..4` in torchvision's resnet18.
 const RESNET18_WIDTHS: [usize; 5] = [64, 64, 128, 256, 512];
@@ -218,7 +219,7 @@ fn conv_bn(
         let y = conv::forward(conv, x, Activation::Identity);
         return match residual {
             None => norm::batch_norm(bn, y, activation),
-            Some(residual) => conv::activate(
+            Some(residual) => activate(
                 norm::batch_norm(bn, y, Activation::Identity) + residual,
                 activation,
             ),

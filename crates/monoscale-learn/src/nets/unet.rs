@@ -10,7 +10,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::{Device, Tensor};
 
 use super::resnet::EncoderFeatures;
-use crate::conv::{self, Activation, Border, ConvSpec};
+use monoscale_ops::activation::Activation;
+use monoscale_ops::conv::{self, Border, ConvSpec};
 
 /// The decoder's activation: ELU with PyTorch's default alpha, as in the reference decoder.
 const DECODER_ELU: Activation = Activation::Elu { alpha: 1.0 };

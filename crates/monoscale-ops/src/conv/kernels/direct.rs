@@ -10,9 +10,11 @@
 //! 16 → 32 and 32 → 64 layers, the 3 → 64 stem), and 1 channel × 128 pixels for the 32 → 1
 //! heads, one output channel at a time.
 
-use super::{
-    Band, ConvGeometry, Epilogue, SharedMut, fill_border_columns, for_each_band_chunk,
-    padded_source_row, split_into_bands,
+use super::epilogue::Epilogue;
+use super::gemm::SharedMut;
+use super::geometry::{
+    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, padded_source_row,
+    split_into_bands,
 };
 use crate::scratch::Scratch;
 
@@ -44,7 +46,7 @@ const MAX_LONG_CHANNELS: usize = 4;
 /// True for the convolutions the direct kernel computes faster than the other kernels, on
 /// CPUs with AVX-512F: large kernels (5x5 and up) or stride 2 with 8–64 outputs, and any
 /// kernel with at most [`MAX_LONG_CHANNELS`] outputs.
-pub(super) fn applies(geo: &ConvGeometry) -> bool {
+pub(in crate::conv) fn applies(geo: &ConvGeometry) -> bool {
     let wide = (geo.kernel[0] * geo.kernel[1] >= MIN_TAPS || geo.stride == [2, 2])
         && (WIDE[0]..=MAX_OUT_CHANNELS).contains(&geo.c_out);
     std::arch::is_x86_feature_detected!("avx512f")

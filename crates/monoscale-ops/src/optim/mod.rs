@@ -115,13 +115,39 @@ impl Optimizer for FusedAdam {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nets::{EgomotionNet, EgomotionNetConfig};
     use burn::module::{Module, ModuleVisitor, Param};
+    use burn::nn::conv::{Conv2d, Conv2dConfig};
+    use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig};
     use burn::optim::GradientsParams;
     use burn::tensor::Distribution;
 
+    /// A small convolution, group norm and linear head: parameters of ranks 1, 2 and 4.
+    #[derive(Module, Debug)]
+    struct Small {
+        conv: Conv2d,
+        norm: GroupNorm,
+        head: Linear,
+    }
+
+    impl Small {
+        fn new(device: &Device) -> Self {
+            Self {
+                conv: Conv2dConfig::new([3, 8], [3, 3]).init(device),
+                norm: GroupNormConfig::new(4, 8).init(device),
+                head: LinearConfig::new(8, 6).init(device),
+            }
+        }
+
+        /// `[B, 3, H, W]` to `[B, 6]`.
+        fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+            let y = self.norm.forward(self.conv.forward(x)); // [B, 8, H - 2, W - 2]
+            let pooled: Tensor<2> = y.mean_dim(3).mean_dim(2).flatten(1, 3); // [B, 8]
+            self.head.forward(pooled)
+        }
+    }
+
     /// Every parameter's values, in module order.
-    fn parameters(net: &EgomotionNet) -> Vec<Vec<f32>> {
+    fn parameters(net: &Small) -> Vec<Vec<f32>> {
         struct Collect(Vec<Vec<f32>>);
         impl ModuleVisitor for Collect {
             fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
@@ -134,19 +160,13 @@ mod tests {
         collect.0
     }
 
-    /// Three steps of training a small egomotion net give the same parameters with the fused
-    /// step as with burn's `Adam` of the same configuration.
+    /// Three steps of training a small module give the same parameters with the fused step
+    /// as with burn's `Adam` of the same configuration.
     #[test]
     fn fused_adam_follows_burns_adam() {
         let device = Device::flex().autodiff();
-        let config = EgomotionNetConfig::new()
-            .with_width_multiplier(0.125)
-            .with_image_height(32)
-            .with_image_width(48);
-        let net = config.init(&device).unwrap();
-        let input =
-            |c| Tensor::<4>::random([2, c, 32, 48], Distribution::Uniform(0.0, 1.0), &device);
-        let (target, source, flow) = (input(3), input(3), input(2));
+        let net = Small::new(&device);
+        let input = Tensor::<4>::random([2, 3, 12, 16], Distribution::Uniform(0.0, 1.0), &device);
         let adam = FusedAdamConfig::new();
         let burns = AdamConfig::new()
             .with_beta_1(adam.beta_1)
@@ -155,10 +175,8 @@ mod tests {
         let train = |mut optimizer: ModuleOptimizer| {
             let mut net = net.clone();
             for _ in 0..3 {
-                let pose = net
-                    .forward(target.clone(), source.clone(), flow.clone())
-                    .unwrap();
-                let mut grads = (pose.clone() * pose).sum().backward();
+                let out = net.forward(input.clone());
+                let mut grads = (out.clone() * out).sum().backward();
                 let grads = GradientsParams::from_module(&mut grads, &net);
                 net = optimizer.step(1e-3, net, grads);
             }

@@ -1,28 +1,36 @@
-//! 2-D convolution for the nets: on the Flex CPU backend (with or without autodiff) it runs
-//! banded im2col kernels with their own backward pass ([`kernels`]); everywhere else, and for
-//! what those kernels do not cover (dilation, groups, uneven padding, other float types), it is
-//! burn's `conv2d`. Same values either way (tested), so checkpoints and ImageNet weights do not
-//! care which path ran.
+//! 2-D convolution for burn tensors: on the Flex CPU backend (with or without autodiff) it
+//! runs the crate's own kernels ([`kernels`]: banded im2col + gemm, Winograd, direct) with
+//! their own backward pass; everywhere else, and for what those kernels do not cover
+//! (dilation, groups, uneven padding, other float types), it is burn's `conv2d`. Same values
+//! either way (tested), so checkpoints and ImageNet weights do not care which path ran.
+//! [`dispatch`] is the one place that decides which code runs a layer, and why.
 //!
-//! Why: Flex's own convolution re-lays the input out and builds the whole im2col matrix before
-//! one matrix product, and computes the weight gradient as a convolution whose kernel is the
-//! output gradient (many skinny products). README "Networks" has the measurements.
+//! Why own kernels: Flex's own convolution re-lays the input out and builds the whole im2col
+//! matrix before one matrix product, and computes the weight gradient as a convolution whose
+//! kernel is the output gradient (many skinny products). docs/performance.md has the
+//! measurements.
+//!
+//! Entries: [`conv2d_fused`] (convolution, bias, activation), [`conv2d_affine`] (with a
+//! per-channel scale and a residual, for inference), [`conv2d_upsampled`] (the decoder's
+//! upsample + skip + convolution), and [`forward`], [`forward_with`], [`forward_affine`]
+//! for burn [`Conv2d`] modules.
 
+mod dispatch;
 mod flex;
 mod kernels;
 
-use burn::backend::{Dispatch, DispatchDevice};
+use burn::backend::Dispatch;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
-use burn::tensor::activation::{elu, relu, sigmoid};
 use burn::tensor::ops::{ConvOptions, PadMode};
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 
+use crate::activation::{Activation, activate};
 use crate::upsample::upsample_nearest_x2;
 
+use dispatch::{Layer, Route, route};
 use flex::{BandedConvBackend, InferenceConvBackend};
-use kernels::ConvGeometry;
-pub use kernels::{Activation, Border};
+pub use kernels::Border;
 
 /// A convolution with symmetric padding, its border and a fused activation: what
 /// [`conv2d_fused`] runs.
@@ -50,7 +58,7 @@ pub fn conv2d_fused(
     bias: Option<Tensor<1>>,
     spec: ConvSpec,
 ) -> Tensor<4> {
-    if runs_banded(&x, &weight, &bias, &spec) {
+    if route(&Layer::new(&x, &weight, bias.as_ref(), &spec)) != Route::Burn {
         let bias = bias.unwrap_or_else(|| zero_bias(&weight));
         let out = <Dispatch as BandedConvBackend>::banded_conv2d(
             x.into_dispatch(),
@@ -92,7 +100,12 @@ pub fn conv2d_affine(
     residual: Option<Tensor<4>>,
     spec: ConvSpec,
 ) -> Tensor<4> {
-    if runs_affine(&x, &weight, &scale, &bias, &residual, &spec) {
+    let layer = Layer {
+        scale: Some(&scale),
+        residual: residual.as_ref(),
+        ..Layer::new(&x, &weight, Some(&bias), &spec)
+    };
+    if route(&layer) == Route::InferenceKernels {
         let (x, weight) = (x.into_dispatch(), weight.into_dispatch());
         let (scale, bias) = (scale.into_dispatch(), bias.into_dispatch());
         let out = match residual {
@@ -142,7 +155,12 @@ pub fn conv2d_upsampled(
     bias: Option<Tensor<1>>,
     spec: ConvSpec,
 ) -> Tensor<4> {
-    if !runs_upsampled(&low, &skip, &weight, &bias, &spec) {
+    let layer = Layer {
+        upsampled: true,
+        skip: skip.as_ref(),
+        ..Layer::new(&low, &weight, bias.as_ref(), &spec)
+    };
+    if route(&layer) != Route::InferenceKernels {
         return conv2d_fused(upsample_nearest_x2(low, skip), weight, bias, spec);
     }
     let bias = bias.unwrap_or_else(|| zero_bias(&weight));
@@ -162,69 +180,6 @@ pub fn conv2d_upsampled(
         None => <Dispatch as InferenceConvBackend>::upsampled_conv2d(low, weight, bias, spec),
     };
     Tensor::from_dispatch(out)
-}
-
-/// True when [`conv2d_upsampled`] runs as one kernel: the banded kernels apply to the
-/// upsampled input, no tensor has autodiff, and the skip has the upsampled shape.
-fn runs_upsampled(
-    low: &Tensor<4>,
-    skip: &Option<Tensor<4>>,
-    weight: &Tensor<4>,
-    bias: &Option<Tensor<1>>,
-    spec: &ConvSpec,
-) -> bool {
-    let [b, c, h, w] = low.dims();
-    let upsampled = [b, c, 2 * h, 2 * w];
-    let skip_fits = skip
-        .as_ref()
-        .is_none_or(|s| s.dims() == upsampled && s.dtype() == DType::F32);
-    let devices = [low.device(), weight.device()]
-        .into_iter()
-        .chain(skip.as_ref().map(|s| s.device()))
-        .chain(bias.as_ref().map(|b| b.device()));
-    let on_flex = matches!(low.device().inner().as_dispatch(), DispatchDevice::Flex(_));
-    let all_f32 = low.dtype() == DType::F32
-        && weight.dtype() == DType::F32
-        && bias.as_ref().is_none_or(|b| b.dtype() == DType::F32);
-    let [c_out, w_in, _, _] = weight.dims();
-    on_flex
-        && all_f32
-        && skip_fits
-        && w_in == c
-        && bias.as_ref().is_none_or(|b| b.dims() == [c_out])
-        && spec.activation.is_fusable()
-        && geometry(upsampled, weight.dims(), spec).is_valid()
-        && devices.into_iter().all(|device| !device.is_autodiff())
-}
-
-/// True when [`conv2d_affine`] runs as one kernel: the banded kernels apply, the device has
-/// no autodiff (the kernel has no backward step), and `scale` and `residual` fit.
-fn runs_affine(
-    x: &Tensor<4>,
-    weight: &Tensor<4>,
-    scale: &Tensor<1>,
-    bias: &Tensor<1>,
-    residual: &Option<Tensor<4>>,
-    spec: &ConvSpec,
-) -> bool {
-    let [batch, _, _, _] = x.dims();
-    let [c_out, _, _, _] = weight.dims();
-    let output = geometry(x.dims(), weight.dims(), spec).output();
-    let residual_fits = residual.as_ref().is_none_or(|r| {
-        let [_, _, h, w] = r.dims();
-        r.dtype() == DType::F32 && r.dims()[..2] == [batch, c_out] && output == Some([h, w])
-    });
-    // Every input, not only `x`: a module made `valid()` can still hold autodiff tensors
-    // (its running statistics) next to an inference input.
-    let no_autodiff = [x.device(), weight.device(), scale.device(), bias.device()]
-        .into_iter()
-        .chain(residual.as_ref().map(|r| r.device()))
-        .all(|device| !device.is_autodiff());
-    runs_banded(x, weight, &Some(bias.clone()), spec)
-        && no_autodiff
-        && scale.dims() == [c_out]
-        && scale.dtype() == DType::F32
-        && residual_fits
 }
 
 /// [`conv2d_affine`] with a burn [`Conv2d`] module's weight, stride and padding; its own bias,
@@ -327,57 +282,6 @@ fn zero_bias(weight: &Tensor<4>) -> Tensor<1> {
     )
 }
 
-/// `activation(x)` with burn's element-wise ops (the unfused path).
-pub fn activate(x: Tensor<4>, activation: Activation) -> Tensor<4> {
-    match activation {
-        Activation::Identity => x,
-        Activation::Relu => relu(x),
-        Activation::Elu { alpha } => elu(x, f64::from(alpha)),
-        Activation::Sigmoid => sigmoid(x),
-    }
-}
-
-/// The kernels' geometry of `spec` applied to an input of shape `x` (`[B, C_in, H, W]`) with
-/// a weight of shape `weight` (`[C_out, C_in, k_h, k_w]`).
-fn geometry(x: [usize; 4], weight: [usize; 4], spec: &ConvSpec) -> ConvGeometry {
-    let [batch, c_in, h, w] = x;
-    let [c_out, _, kh, kw] = weight;
-    ConvGeometry {
-        batch,
-        c_in,
-        c_out,
-        input: [h, w],
-        kernel: [kh, kw],
-        stride: spec.stride,
-        padding: spec.padding,
-        border: spec.border,
-    }
-}
-
-/// True when the banded kernels apply: Flex device, `f32`, a fusable activation, and shapes
-/// that make a non-empty convolution (for a reflected border, padding smaller than each side).
-fn runs_banded(
-    x: &Tensor<4>,
-    weight: &Tensor<4>,
-    bias: &Option<Tensor<1>>,
-    spec: &ConvSpec,
-) -> bool {
-    let on_flex = matches!(x.device().inner().as_dispatch(), DispatchDevice::Flex(_));
-    let all_f32 = x.dtype() == DType::F32
-        && weight.dtype() == DType::F32
-        && bias.as_ref().is_none_or(|b| b.dtype() == DType::F32);
-    let [_, c_in, _, _] = x.dims();
-    let [c_out, w_in, _, _] = weight.dims();
-    let geo = geometry(x.dims(), weight.dims(), spec);
-    let bias_fits = bias.as_ref().is_none_or(|b| b.dims() == [c_out]);
-    on_flex
-        && all_f32
-        && w_in == c_in
-        && bias_fits
-        && spec.activation.is_fusable()
-        && geo.is_valid()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -446,7 +350,8 @@ mod tests {
             let b = with_bias.then(|| {
                 Tensor::<1>::random([w_shape[0]], Distribution::Default, &device).require_grad()
             });
-            assert!(runs_banded(&x, &w, &b, &spec), "{spec:?}");
+            let kernels = route(&Layer::new(&x, &w, b.as_ref(), &spec));
+            assert_eq!(kernels, Route::Kernels, "{spec:?}");
             let ours = conv2d_fused(x.clone(), w.clone(), b.clone(), spec);
             let [ph, pw] = spec.padding;
             let (padded, padding) = match spec.border {
@@ -500,7 +405,7 @@ mod tests {
             border: Border::Zeros,
             activation: Activation::Identity,
         };
-        assert!(runs_banded(&x, &w, &Some(b.clone()), &spec));
+        assert_ne!(route(&Layer::new(&x, &w, Some(&b), &spec)), Route::Burn);
         let ours = conv2d_fused(x.clone(), w.clone(), Some(b.clone()), spec);
         let options = ConvOptions::new([1, 2], [1, 0], [1, 1], 1);
         let burns = burn::tensor::module::conv2d(x, w, Some(b), options);
@@ -567,7 +472,12 @@ mod tests {
                 + bias.clone().reshape([1, c_out, 1, 1]);
             for with_residual in [false, true] {
                 let residual = with_residual.then(|| residual.clone());
-                assert!(runs_affine(&x, &w, &scale, &bias, &residual, &spec));
+                let layer = Layer {
+                    scale: Some(&scale),
+                    residual: residual.as_ref(),
+                    ..Layer::new(&x, &w, Some(&bias), &spec)
+                };
+                assert_eq!(route(&layer), Route::InferenceKernels);
                 let ours = conv2d_affine(
                     x.clone(),
                     w.clone(),
@@ -590,7 +500,11 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 6, 6], Distribution::Default, &autodiff);
         let (w, scale) = (random([2, 3, 3, 3]), channels(2, 0.5, 1.0));
         let spec = zeros([1, 1], [1, 1], Activation::Relu);
-        assert!(!runs_affine(&x, &w, &scale, &scale, &None, &spec));
+        let layer = Layer {
+            scale: Some(&scale),
+            ..Layer::new(&x, &w, Some(&scale), &spec)
+        };
+        assert_ne!(route(&layer), Route::InferenceKernels);
     }
 
     /// The upsampling convolution (the upsampled rows read inside the Winograd transform, or
@@ -628,13 +542,12 @@ mod tests {
                     "{low_shape:?} * {w_shape:?} {spec:?} skip {}",
                     skip.is_some()
                 );
-                assert!(runs_upsampled(
-                    &low,
-                    &skip,
-                    &weight,
-                    &Some(bias.clone()),
-                    &spec
-                ));
+                let layer = Layer {
+                    upsampled: true,
+                    skip: skip.as_ref(),
+                    ..Layer::new(&low, &weight, Some(&bias), &spec)
+                };
+                assert_eq!(route(&layer), Route::InferenceKernels, "{case}");
                 let ours = conv2d_upsampled(
                     low.clone(),
                     skip.clone(),
@@ -661,7 +574,7 @@ mod tests {
             activation: Activation::Identity,
         };
         // Weight for 2 input channels per group on a 4-channel input: not one group.
-        assert!(!runs_banded(&x, &w, &None, &spec));
+        assert_eq!(route(&Layer::new(&x, &w, None, &spec)), Route::Burn);
         // Grouped, dilated and `Same`-padded modules run their own forward, same values.
         let x = Tensor::<4>::random([1, 4, 8, 8], Distribution::Default, &device);
         let modules = [
@@ -686,6 +599,6 @@ mod tests {
             border: Border::Reflect,
             ..spec
         };
-        assert!(!runs_banded(&x, &w, &None, &wide));
+        assert_eq!(route(&Layer::new(&x, &w, None, &wide)), Route::Burn);
     }
 }

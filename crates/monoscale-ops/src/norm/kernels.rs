@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use crate::zeros::zeros;
 
-use crate::conv::Activation;
+use crate::activation::Activation;
 
 /// Shape of the normalised tensor, `[B, C, H·W]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

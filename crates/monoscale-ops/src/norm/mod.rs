@@ -17,7 +17,7 @@ use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::{BatchNorm, GroupNorm};
 use burn::tensor::{DType, Tensor};
 
-use crate::conv::{self, Activation};
+use crate::activation::{Activation, activate};
 use flex::{FusedNormBackend, StandardizeBackend};
 
 /// `activation(bn(x))` as burn's `BatchNorm::forward` followed by the activation computes it
@@ -29,7 +29,7 @@ use flex::{FusedNormBackend, StandardizeBackend};
 /// `x`: `[B, C, H, W]` with `C` the norm's features; returns `x`'s shape.
 pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, activation: Activation) -> Tensor<4> {
     if !runs_fused(bn, &x, activation) {
-        return conv::activate(bn.forward(x), activation);
+        return activate(bn.forward(x), activation);
     }
     let (out, mean, variance) = <Dispatch as FusedNormBackend>::fused_batch_norm_train(
         x.into_dispatch(),
@@ -68,11 +68,11 @@ pub fn group_norm(gn: &GroupNorm, x: Tensor<4>, activation: Activation) -> Tenso
         && gn.num_channels.is_multiple_of(gn.num_groups);
     let fusable = matches!(activation, Activation::Identity | Activation::Relu);
     let (Some(gamma), Some(beta)) = (&gn.gamma, &gn.beta) else {
-        return conv::activate(gn.forward(x), activation);
+        return activate(gn.forward(x), activation);
     };
     let non_empty = x.dims().iter().all(|&d| d > 0);
     if !(on_flex && fits && fusable && non_empty && x.dtype() == DType::F32) {
-        return conv::activate(gn.forward(x), activation);
+        return activate(gn.forward(x), activation);
     }
     let out = <Dispatch as FusedNormBackend>::fused_group_norm(
         x.into_dispatch(),
@@ -162,7 +162,7 @@ mod tests {
                     assert!(runs_fused(&bn, &x, activation));
                     batch_norm(&bn, x.clone(), activation)
                 } else {
-                    conv::activate(bn.forward(x.clone()), activation)
+                    activate(bn.forward(x.clone()), activation)
                 };
                 let grads = (y.clone() * weights.clone()).sum().backward();
                 [
@@ -217,7 +217,7 @@ mod tests {
                 let y = if fused {
                     group_norm(&gn, x.clone(), activation)
                 } else {
-                    conv::activate(gn.forward(x.clone()), activation)
+                    activate(gn.forward(x.clone()), activation)
                 };
                 let grads = (y.clone() * weights.clone()).sum().backward();
                 let grad = |p: &Option<burn::module::Param<Tensor<1>>>| {
@@ -251,7 +251,7 @@ mod tests {
             (inference.gamma, inference.beta) = (plain(&gn.gamma), plain(&gn.beta));
             let x = x.inner();
             let ours = values(group_norm(&inference, x.clone(), activation));
-            let reference = values(conv::activate(inference.forward(x), activation));
+            let reference = values(activate(inference.forward(x), activation));
             assert_close(&ours, &reference, "inference output");
         }
     }

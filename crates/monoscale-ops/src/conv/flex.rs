@@ -16,11 +16,12 @@ use crate::flex_values::{contiguous, f32_values, from_values};
 
 use super::ConvSpec;
 use super::kernels::{
-    Activation, ConvGeometry, Epilogue, conv2d_bias_grad, conv2d_forward, conv2d_forward_upsampled,
+    ConvGeometry, Epilogue, conv2d_bias_grad, conv2d_forward, conv2d_forward_upsampled,
     conv2d_input_grad, conv2d_weight_grad,
 };
+use crate::activation::Activation;
 
-/// Backends that run [`super::conv2d`] through the banded kernels.
+/// Backends that run [`super::conv2d_fused`] through the banded kernels.
 #[backend_extension(Flex, Autodiff)]
 pub trait BandedConvBackend: Backend {
     /// 2-D convolution (dilation 1, one group) with the banded im2col kernels, its border
@@ -178,7 +179,7 @@ fn forward_upsampled(
     spec: &ConvSpec,
 ) -> FlexTensor {
     let [batch, c_in, h, w] = low.shape().dims();
-    let geo = super::geometry([batch, c_in, 2 * h, 2 * w], weight.shape().dims(), spec);
+    let geo = super::dispatch::geometry([batch, c_in, 2 * h, 2 * w], weight.shape().dims(), spec);
     let bias = f32_values(bias);
     let skip = skip.map(f32_values);
     let out = conv2d_forward_upsampled(
@@ -293,5 +294,5 @@ impl Backward<Flex, 3> for BandedConvStep {
 
 /// The kernels' geometry of a convolution (shapes checked by the caller, `conv::conv2d_fused`).
 fn geometry(x: &FlexTensor, weight: &FlexTensor, spec: &ConvSpec) -> ConvGeometry {
-    super::geometry(x.shape().dims(), weight.shape().dims(), spec)
+    super::dispatch::geometry(x.shape().dims(), weight.shape().dims(), spec)
 }

@@ -16,7 +16,7 @@ use super::kernels::{
     BatchStatistics, NormShape, batch_norm_train_backward, batch_norm_train_forward,
     group_norm_backward, group_norm_forward, standardize_rows,
 };
-use crate::conv::Activation;
+use crate::activation::Activation;
 use crate::flex_values::{f32_values, from_values};
 
 /// Backends that run [`super::batch_norm`]'s training path and [`super::group_norm`] through

@@ -21,9 +21,12 @@ use rayon::prelude::*;
 use crate::scratch::Scratch;
 use crate::zeros::zeros;
 
-use super::{
-    Band, ConvGeometry, ConvInput, Epilogue, ImageRows, Mat, SharedMut, fill_border_columns,
-    for_each_band_chunk, map_band_chunks, matmul, padded_source_row, sum_vectors,
+use super::epilogue::Epilogue;
+use super::forward::{ConvInput, ImageRows};
+use super::gemm::{Mat, SharedMut, matmul};
+use super::geometry::{
+    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, map_band_chunks,
+    padded_source_row, sum_vectors,
 };
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
@@ -44,7 +47,7 @@ const PIXELS_PER_INPUT_CHANNEL: usize = 4;
 /// least [`MIN_INPUT_CHANNELS`] inputs, more than a handful of outputs (the heads stream), and
 /// at least [`PIXELS_PER_INPUT_CHANNEL`] output pixels per input channel, so the larger
 /// transformed filters are amortised over enough tiles.
-pub(super) fn applies(geo: &ConvGeometry) -> bool {
+pub(in crate::conv) fn applies(geo: &ConvGeometry) -> bool {
     let out_pixels = geo.output().map_or(0, |[h, w]| h * w);
     geo.kernel == [3, 3]
         && geo.stride == [1, 1]
