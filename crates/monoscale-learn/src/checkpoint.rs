@@ -56,29 +56,22 @@ pub fn checkpoint_paths<N: Checkpointed>(dir: &Path) -> (PathBuf, PathBuf) {
     )
 }
 
-fn file_error(path: &Path, message: impl ToString) -> NetError {
-    NetError::File {
-        path: path.to_path_buf(),
-        message: message.to_string(),
-    }
-}
-
 /// Writes `net` and the `config` that built it into `dir` (created if needed).
 pub fn save_checkpoint<N: Checkpointed>(
     dir: &Path,
     config: &N::Config,
     net: &N,
 ) -> Result<(), NetError> {
-    fs::create_dir_all(dir).map_err(|e| file_error(dir, e))?;
+    fs::create_dir_all(dir).map_err(|e| NetError::file(dir, e))?;
     let (config_path, weights_path) = checkpoint_paths::<N>(dir);
-    let text = toml::to_string_pretty(config).map_err(|e| file_error(&config_path, e))?;
+    let text = toml::to_string_pretty(config).map_err(|e| NetError::file(&config_path, e))?;
     monoscale_geom::write_atomic(&config_path, text.as_bytes())
-        .map_err(|e| file_error(&config_path, e))?;
+        .map_err(|e| NetError::file(&config_path, e))?;
     let tmp = weights_path.with_extension("bpk.tmp");
     net.clone()
         .save_file(&tmp)
-        .map_err(|e| file_error(&tmp, e))?;
-    fs::rename(&tmp, &weights_path).map_err(|e| file_error(&weights_path, e))
+        .map_err(|e| NetError::file(&tmp, e))?;
+    fs::rename(&tmp, &weights_path).map_err(|e| NetError::file(&weights_path, e))
 }
 
 /// Reads a net's config from `dir`, builds it on `device` and loads its weights.
@@ -87,14 +80,15 @@ pub fn load_checkpoint<N: Checkpointed>(
     device: &Device,
 ) -> Result<(N::Config, N), NetError> {
     let (config_path, weights_path) = checkpoint_paths::<N>(dir);
-    let text = fs::read_to_string(&config_path).map_err(|e| file_error(&config_path, e))?;
-    let config: N::Config = toml::from_str(&text).map_err(|e| file_error(&config_path, e))?;
+    let text = fs::read_to_string(&config_path).map_err(|e| NetError::file(&config_path, e))?;
+    let config: N::Config = toml::from_str(&text).map_err(|e| NetError::file(&config_path, e))?;
     let net = N::build(&config, device)?;
     if !weights_path.is_file() {
-        return Err(file_error(&weights_path, "weights file not found"));
+        let missing = std::io::Error::new(std::io::ErrorKind::NotFound, "weights file not found");
+        return Err(NetError::file(&weights_path, missing));
     }
     let net = net
         .try_load_file(&weights_path)
-        .map_err(|e| file_error(&weights_path, e))?;
+        .map_err(|e| NetError::file(&weights_path, e))?;
     Ok((config, net))
 }

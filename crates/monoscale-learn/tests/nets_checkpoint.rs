@@ -13,6 +13,17 @@ use monoscale_learn::nets::{
 const H: usize = 64;
 const W: usize = 96;
 
+/// The error and its sources, `: `-separated (what anyhow's `{:#}` prints).
+fn chain(err: &dyn std::error::Error) -> String {
+    let mut text = err.to_string();
+    let mut source = err.source();
+    while let Some(cause) = source {
+        text += &format!(": {cause}");
+        source = cause.source();
+    }
+    text
+}
+
 fn encoder() -> ResNet18EncoderConfig {
     ResNet18EncoderConfig::new()
         .with_width_multiplier(0.125)
@@ -126,24 +137,25 @@ fn a_config_that_does_not_match_the_weights_is_an_error() {
         text.replace("width_multiplier = 0.125", "width_multiplier = 0.25"),
     )
     .unwrap();
-    let err = load_checkpoint::<DepthNet>(dir.path(), &device)
-        .unwrap_err()
-        .to_string();
+    let err = chain(&load_checkpoint::<DepthNet>(dir.path(), &device).unwrap_err());
     assert!(err.contains("depth.bpk"), "{err}");
 
     std::fs::write(&config_path, "encoder = 3").unwrap();
-    let err = load_checkpoint::<DepthNet>(dir.path(), &device)
-        .unwrap_err()
-        .to_string();
+    let err = chain(&load_checkpoint::<DepthNet>(dir.path(), &device).unwrap_err());
     assert!(err.contains("depth.toml"), "{err}");
 
     std::fs::write(&config_path, text).unwrap();
     std::fs::remove_file(&weights_path).unwrap();
-    let err = load_checkpoint::<DepthNet>(dir.path(), &device)
-        .unwrap_err()
-        .to_string();
+    let err = chain(&load_checkpoint::<DepthNet>(dir.path(), &device).unwrap_err());
     assert!(
         err.contains("depth.bpk") && err.contains("not found"),
         "{err}"
     );
+    // The cause is kept as the error's source, not flattened into its message.
+    let err = load_checkpoint::<DepthNet>(dir.path(), &device).unwrap_err();
+    let source = std::error::Error::source(&err).expect("a source");
+    let io = source
+        .downcast_ref::<std::io::Error>()
+        .expect("an I/O error");
+    assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
 }

@@ -196,11 +196,16 @@ mod tests {
     #[test]
     fn walk_stops_at_t_max() {
         let g = grid();
-        let mut seen = Vec::new();
-        g.walk([1.0, 1.0], [1.0, 0.5], 0.0, 3.0, |cell, _, _| {
+        let (mut cells, mut seen) = (Vec::new(), Vec::new());
+        g.walk([1.0, 1.0], [1.0, 0.5], 0.0, 3.0, |cell, _, t_exit| {
+            assert!(t_exit <= 3.0, "a cell past t_max: exit at {t_exit}");
+            cells.push(cell);
             seen.extend_from_slice(g.items_of(cell));
             3.0
         });
+        // From (1, 1) to (4, 2.5): cells (0, 0), (1, 0), (1, 1) of the 10-wide grid, and not
+        // the item's cell (4, 2) further along the ray.
+        assert_eq!(cells, vec![0, 1, 11]);
         assert!(seen.is_empty());
     }
 }

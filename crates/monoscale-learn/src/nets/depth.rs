@@ -27,16 +27,16 @@ impl DepthDecoderConfig {
     pub fn validate(&self) -> Result<(), NetError> {
         if !(self.min_depth_m.is_finite() && self.min_depth_m > 0.0) {
             return Err(NetError::BadConfig {
-                field: "min_depth_m",
+                field: "decoder.min_depth_m",
                 value: self.min_depth_m.to_string(),
                 expected: "a finite depth > 0 m",
             });
         }
         if !(self.max_depth_m.is_finite() && self.max_depth_m > self.min_depth_m) {
             return Err(NetError::BadConfig {
-                field: "max_depth_m",
+                field: "decoder.max_depth_m",
                 value: self.max_depth_m.to_string(),
-                expected: "a finite depth greater than min_depth_m",
+                expected: "a finite depth greater than decoder.min_depth_m",
             });
         }
         Ok(())

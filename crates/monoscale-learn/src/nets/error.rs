@@ -1,7 +1,7 @@
 //! The error type of the networks: bad configurations, wrongly shaped inputs, weight files
 //! that do not fit, checkpoints that cannot be read or written.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Errors from building, running, importing and checkpointing the networks.
 #[derive(Debug, thiserror::Error)]
@@ -9,7 +9,7 @@ pub enum NetError {
     /// A configuration value is out of its valid range.
     #[error("bad network configuration: {field} = {value}: {expected}")]
     BadConfig {
-        /// The config field, e.g. `encoder.image_height`.
+        /// The config field as `section.field`, e.g. `encoder.image_height`.
         field: &'static str,
         /// The value found, as text.
         value: String,
@@ -40,12 +40,25 @@ pub enum NetError {
         /// The weight file.
         path: PathBuf,
     },
-    /// A weight, checkpoint or config file could not be read, parsed or written.
-    #[error("{path}: {message}")]
+    /// A weight, checkpoint or config file could not be read, parsed or written. The message
+    /// names the file; what went wrong is the error's [`source`](std::error::Error::source)
+    /// (printed after it by an error chain, e.g. anyhow's `{:#}`).
+    #[error("{path}")]
     File {
         /// The file concerned.
         path: PathBuf,
-        /// What went wrong.
-        message: String,
+        /// What went wrong (an I/O, TOML or weight-store error).
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
+}
+
+impl NetError {
+    /// [`NetError::File`] for `path`, keeping `source` as the error's source.
+    pub fn file(path: &Path, source: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Self::File {
+            path: path.to_path_buf(),
+            source: source.into(),
+        }
+    }
 }

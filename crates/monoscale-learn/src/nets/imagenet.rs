@@ -36,10 +36,6 @@ pub fn load_imagenet_weights(
     mut encoder: ResNet18Encoder,
     path: &Path,
 ) -> Result<ResNet18Encoder, NetError> {
-    let file_err = |message: String| NetError::File {
-        path: path.to_path_buf(),
-        message,
-    };
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
@@ -52,7 +48,7 @@ pub fn load_imagenet_weights(
                 .allow_partial(true);
             encoder
                 .load_from(&mut store)
-                .map_err(|e| file_err(e.to_string()))?
+                .map_err(|e| NetError::file(path, e))?
         }
         Some("pth") | Some("pt") => {
             let mut store = PytorchStore::from_file(path)
@@ -61,7 +57,7 @@ pub fn load_imagenet_weights(
                 .allow_partial(true);
             encoder
                 .load_from(&mut store)
-                .map_err(|e| file_err(e.to_string()))?
+                .map_err(|e| NetError::file(path, e))?
         }
         _ => {
             return Err(NetError::UnknownWeightFormat {

@@ -27,7 +27,7 @@ impl PlaneDecoderConfig {
     ) -> Result<PlaneDecoder, NetError> {
         if self.mask_channels == 0 {
             return Err(NetError::BadConfig {
-                field: "plane decoder mask_channels",
+                field: "decoder.mask_channels",
                 value: "0".into(),
                 expected: "at least 1",
             });
