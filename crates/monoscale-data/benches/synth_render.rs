@@ -1,4 +1,4 @@
-//! Render speed of the synthetic world at 192x640 (issue 3: goal >= 20 frames/s on 2 cores).
+//! Render speed of the synthetic world at 192x640 (the goal: at least 20 frames/s on 2 cores).
 //! Frames are rendered in memory on one thread (the reference) and on all cores, then a small
 //! dataset is written end to end (render + PNG encoding + atomic writes).
 //!

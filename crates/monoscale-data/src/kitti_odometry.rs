@@ -10,10 +10,10 @@ use crate::DataError;
 use crate::listing::{list_images, parse_f64, read_text, stem_number};
 use crate::sample::{Frame, Sequence, SequenceOptions};
 
-/// KITTI's camera height above the road, metres (shared/DESIGN.md).
+/// KITTI's camera height above the road, metres (docs/architecture.md, "Reference parameters").
 pub const KITTI_CAMERA_HEIGHT_M: f64 = 1.70;
 
-/// The KITTI odometry split of shared/DESIGN.md.
+/// The KITTI odometry split (docs/architecture.md, "Reference parameters").
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OdometrySplit {
     /// Training sequences.

@@ -1,5 +1,5 @@
-//! monoscale-data: datasets, optical flow and the sample pipeline (shared/DESIGN.md,
-//! "Workspace"). Frames become 3-frame samples (target in the middle) of planar `f32` images
+//! monoscale-data: datasets, optical flow and the sample pipeline (docs/architecture.md,
+//! "Crates"). Frames become 3-frame samples (target in the middle) of planar `f32` images
 //! in [0, 1] with intrinsics at the training resolution, the known camera height and the
 //! Farneback flow the egomotion network takes. No deep-learning code lives here.
 #![deny(missing_docs)]

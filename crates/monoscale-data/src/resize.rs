@@ -17,7 +17,7 @@ pub struct Resolution {
 }
 
 impl Resolution {
-    /// The reference resolution, 640 x 192 (shared/DESIGN.md).
+    /// The reference resolution, 640 x 192 (docs/architecture.md, "Reference parameters").
     pub const KITTI_TRAIN: Resolution = Resolution {
         width: 640,
         height: 192,

@@ -27,7 +27,8 @@
 //!
 //! Camera poses are `T_world_cam = T_world_ins(t) G_camera_ins^-1 G_camera_image`, re-based so
 //! that the first frame is the identity. Static frames are dropped with the reference's pose
-//! rule when poses exist. The camera height defaults to 1.52 m (shared/DESIGN.md).
+//! rule when poses exist. The camera height defaults to 1.52 m (docs/architecture.md,
+//! "Reference parameters").
 //!
 //! `tests/fixtures/robotcar` holds the SDK pipeline's output on a small mosaic and LUT
 //! (`tools/make_robotcar_fixture.py`); the decoder reproduces it exactly.
@@ -46,7 +47,7 @@ use crate::listing::{list_images, parse_f64, read_text};
 use crate::sample::{Frame, FrameDecoder, Sequence, SequenceOptions};
 use crate::static_frames::{PoseRule, remove_static_by_pose};
 
-/// RobotCar's camera height above the road, metres (shared/DESIGN.md).
+/// RobotCar's camera height above the road, metres (docs/architecture.md, "Reference parameters").
 pub const ROBOTCAR_CAMERA_HEIGHT_M: f64 = 1.52;
 
 /// The SDK's camera-model name of the stereo centre camera.

@@ -1,5 +1,5 @@
 //! Readers on small fixtures in the real on-disk formats, written by each test into a temp dir,
-//! and the bad-input cases of issue 4 (each error must name the file at fault).
+//! and the bad-input cases (each error must name the file at fault).
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
-//! Geometry truth of the synthetic world (issue 3, "Must show"): the ground-truth depth of the
+//! Geometry truth of the synthetic world: the ground-truth depth of the
 //! road pixels lies on a plane at the camera height, and warping frame t+1 into frame t with the
 //! ground-truth depth and pose reproduces frame t. Together these pin down the depth, pose and
-//! intrinsics conventions of shared/DESIGN.md.
+//! intrinsics conventions of docs/architecture.md.
 
 use monoscale_data::depth::read_depth_png;
 use monoscale_data::synth::{DatasetOptions, RenderedFrame, World, WorldConfig, write_dataset};

@@ -1,4 +1,4 @@
-//! Alignment of the estimate onto the ground truth before scoring (shared/DESIGN.md,
+//! Alignment of the estimate onto the ground truth before scoring (docs/architecture.md,
 //! "Evaluation protocols"): none, least-squares scale, 6-DoF or 7-DoF Umeyama on the camera
 //! positions of the matched frames.
 

@@ -1,7 +1,7 @@
 //! Per-image scale factors for depth evaluation (`DepthScaling::Given`): a CSV with the header
 //! `image,scale_factor`, `image` being the file stem of a ground-truth depth map (`000042` for
 //! `000042.png`) and `scale_factor` the positive number its prediction is multiplied by, for
-//! example the camera-height factor `s = h_known / ĥ` of the plane fit (shared/DESIGN.md,
+//! example the camera-height factor `s = h_known / ĥ` of the plane fit (docs/architecture.md,
 //! "Evaluation protocols").
 
 use std::collections::HashMap;

@@ -1,4 +1,4 @@
-//! monoscale-eval: the numbers every monoscale claim rests on (shared/DESIGN.md, "Evaluation
+//! monoscale-eval: the numbers every monoscale claim rests on (docs/architecture.md, "Evaluation
 //! protocols").
 //!
 //! - Odometry ([`evaluate_odometry`]): KITTI segment errors under the devkit protocol

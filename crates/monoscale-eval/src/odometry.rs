@@ -1,5 +1,5 @@
 //! Odometry evaluation: matching, alignment, segment errors under the chosen protocol, ATE and
-//! RPE, gathered into one [`OdometryReport`] (shared/DESIGN.md, "Evaluation protocols").
+//! RPE, gathered into one [`OdometryReport`] (docs/architecture.md, "Evaluation protocols").
 
 use std::path::Path;
 

@@ -1,4 +1,4 @@
-//! Scale-factor statistics (shared/DESIGN.md: `s = h_known / ĥ` per frame; report mean and
+//! Scale-factor statistics (docs/architecture.md: `s = h_known / ĥ` per frame; report mean and
 //! standard deviation) from a CSV with the header `sequence,frame,scale_factor`: one row per
 //! frame, `sequence` a name (for example `09`), `frame` a non-negative integer, `scale_factor`
 //! a positive number.

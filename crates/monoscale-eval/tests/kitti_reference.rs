@@ -1,4 +1,4 @@
-//! The must-show of issue 2: the published example_0 result scored with the `kitti` protocol and
+//! The reference check: the published example_0 result scored with the `kitti` protocol and
 //! 7-DoF alignment reproduces the public evaluator's numbers to the printed precision
 //! (seq 09: 2.884 %, 0.249 deg/100 m, ATE 8.387 m; seq 10: 3.298 %, 0.305 deg/100 m, 6.630 m).
 

@@ -1,6 +1,7 @@
 //! monoscale-geom: the geometry every other monoscale crate agrees on.
 //!
-//! Conventions (shared/DESIGN.md, "Conventions"), restated because every function here relies on them:
+//! Conventions (docs/architecture.md, "Units and frames"), restated because every function here
+//! relies on them:
 //! - Camera frame: x right, y down, z forward (KITTI / OpenCV); pixel `(u, v)` with `u` along the width.
 //! - Units: metres, seconds, radians. No hidden unit factors anywhere.
 //! - `T_a_b` (named `a_from_b` or `t_a_b` in code) maps coordinates in frame `b` into frame `a`,

@@ -1,4 +1,4 @@
-//! The reference (f64) weighted least-squares ground-plane fit of shared/DESIGN.md, "Scale
+//! The reference (f64) weighted least-squares ground-plane fit of docs/architecture.md, "Scale
 //! recovery": `n = (Pᵀ W P)⁻¹ Pᵀ W 1`, `n̂ = n / |n|`, `h = Σ w (p · n̂) / Σ w`.
 //! The tensor version in monoscale-learn is tested against this one.
 

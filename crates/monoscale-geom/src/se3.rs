@@ -53,7 +53,8 @@ fn left_jacobian_inverse(w: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - w_hat * 0.5 + w_hat * w_hat * c
 }
 
-/// SE(3) exponential of `ξ = [v_x, v_y, v_z, w_x, w_y, w_z]` (DESIGN.md "Conventions").
+/// SE(3) exponential of `ξ = [v_x, v_y, v_z, w_x, w_y, w_z]` (docs/architecture.md "Units and
+/// frames").
 ///
 /// Safe at and near zero rotation (Taylor series below 1e-3 rad).
 pub fn se3_exp(xi: &Vector6<f64>) -> Pose {

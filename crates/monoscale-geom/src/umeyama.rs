@@ -105,7 +105,7 @@ pub fn umeyama(
 }
 
 /// Least-squares scale about the origin: `s = Σ sᵢ·tᵢ / Σ sᵢ·sᵢ`, the `scale` alignment of
-/// shared/DESIGN.md (no rotation or translation is estimated).
+/// docs/architecture.md (no rotation or translation is estimated).
 ///
 /// Errors: different lengths, no points, or all source points at the origin.
 pub fn align_scale_only(source: &[Point3<f64>], target: &[Point3<f64>]) -> Result<f64, GeomError> {

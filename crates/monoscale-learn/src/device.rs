@@ -1,6 +1,6 @@
-//! Backend selection: the one place that names a backend. Maps `--device cpu|cuda:N|wgpu` to a
-//! burn `Device`; everything else takes a `&Device` (shared/DESIGN.md, "Deep-learning
-//! framework"). GPU backends exist only when built with the `cuda` / `wgpu` cargo features.
+//! Backend selection: the one place that names a backend. Maps `--device cpu|cuda:N|wgpu` to a burn
+//! `Device`; everything else takes a `&Device` (docs/architecture.md, "Devices"). GPU backends
+//! exist only when built with the `cuda` / `wgpu` cargo features.
 
 use std::fmt;
 use std::str::FromStr;

@@ -1,4 +1,4 @@
-//! The scale-recovery mechanism in isolation (issue 5, "Must show"): a learnable log-scale
+//! The scale-recovery mechanism in isolation: a learnable log-scale
 //! multiplies the true depth and translation of a synthetic-world frame (64 x 192); only the
 //! scale losses train it, with Adam (lr 0.05 halved every 60 steps, 300 steps), through the
 //! real plane fit over the true ground mask.

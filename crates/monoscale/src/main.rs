@@ -1,5 +1,5 @@
 //! The `monoscale` command line: thin glue that maps arguments to library calls
-//! (shared/DESIGN.md, "Workspace"). Each subcommand lives in its own module.
+//! (docs/architecture.md, "Crates"). Each subcommand lives in its own module.
 
 mod allocator;
 mod bench;

@@ -1,5 +1,5 @@
 //! `monoscale synth`: renders the built-in synthetic dataset in the KITTI odometry layout
-//! (shared/DESIGN.md, "The synthetic world"), with a progress bar.
+//! (docs/architecture.md, "The synthetic world"), with a progress bar.
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -63,7 +63,7 @@ fn a_synthetic_dataset_opens_with_its_own_numbers() {
     assert_eq!(summary["frames_with_pose"], 6);
     assert_eq!(summary["samples"], 4);
     assert_eq!(summary["camera_height_m"], 1.52);
-    // fx = 0.58 W, cy = 0.5 H (shared/DESIGN.md, "The synthetic world").
+    // fx = 0.58 W, cy = 0.5 H (docs/architecture.md, "The synthetic world").
     let fx = summary["intrinsics"][0].as_f64().unwrap();
     assert!((fx - 0.58 * 192.0).abs() < 1e-9, "fx {fx}");
     assert_eq!(summary["intrinsics"][3], 32.0);

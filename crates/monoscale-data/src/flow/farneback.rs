@@ -24,7 +24,7 @@ const BORDER: usize = 5;
 /// The down-weighting factors for the outermost `BORDER` pixels (OpenCV's values).
 const BORDER_WEIGHTS: [f32; BORDER] = [0.14, 0.14, 0.4472, 0.4472, 0.4472];
 
-/// Farnebäck parameters; the defaults are shared/DESIGN.md's.
+/// Farnebäck parameters; the defaults are those of docs/architecture.md, "Reference parameters".
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FarnebackParams {
     /// Scale between pyramid levels (0.5: each level halves the image).

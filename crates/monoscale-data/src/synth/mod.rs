@@ -1,5 +1,6 @@
 //! The synthetic world: a procedural driving scene rendered by ray casting against analytic
-//! primitives, with exact depth, poses and ground mask (shared/DESIGN.md, "The synthetic world").
+//! primitives, with exact depth, poses and ground mask (docs/architecture.md, "The synthetic
+//! world").
 //!
 //! A [`World`] is one sequence: a street of straights and arcs with a textured road, lane
 //! markings, kerbs and sidewalks (raised by 0.15 m and not part of the ground mask), façades at

@@ -68,7 +68,8 @@ fn coefficients(theta_sq: Tensor<2>) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
     )
 }
 
-/// SE(3) exponential of pose vectors `[v_x, v_y, v_z, w_x, w_y, w_z]` (DESIGN.md "Conventions").
+/// SE(3) exponential of pose vectors `[v_x, v_y, v_z, w_x, w_y, w_z]` (docs/architecture.md "Units
+/// and frames").
 ///
 /// Agrees with `monoscale_geom::se3_exp`; safe (finite value and gradient) at zero rotation.
 ///

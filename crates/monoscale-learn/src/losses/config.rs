@@ -1,10 +1,11 @@
-//! Every loss weight, with the reference implementation's values (DESIGN.md "Parameters").
+//! Every loss weight, with the reference implementation's values (docs/architecture.md "Reference
+//! parameters").
 
 use burn::config::Config;
 
 use super::LossTerm;
 
-/// The weights of the loss terms (DESIGN.md "Parameters of the reference implementation").
+/// The weights of the loss terms (docs/architecture.md "Reference parameters").
 ///
 /// Units: the reference implementation measures depth and translation in units of 30 m; here
 /// they are metres. The scale-free terms (photometric, smoothness, depth consistency, `L_DS`)

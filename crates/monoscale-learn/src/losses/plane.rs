@@ -1,7 +1,7 @@
 //! Training signal for the plane (ground-mask) network: the plane-consistency term and its
 //! regulariser, and the fixed lower-centre region assumed to be road.
 //!
-//! Interpretation (DESIGN.md gives the region and the weights `lambda_plane = 25`,
+//! Interpretation (docs/architecture.md gives the region and the weights `lambda_plane = 25`,
 //! `lambda_reg = 0.05`, not the formulas): a reference plane is fitted to the depth net's
 //! points inside [`plane_region_prior`] (rows `6H/7..H`, columns `0.45W..0.55W`, directly in
 //! front of the car, which is road in nearly every driving frame) and detached. The mask `M`

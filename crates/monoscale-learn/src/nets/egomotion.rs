@@ -1,8 +1,8 @@
-//! The egomotion net (shared/DESIGN.md, "Egomotion net"): target RGB, source RGB and the
+//! The egomotion net (docs/architecture.md, "Networks"): target RGB, source RGB and the
 //! optical flow between them (8 channels) through 7 blocks of weight-standardised conv +
 //! GroupNorm + ReLU (stride 2), a 1x1 conv to 6, the spatial mean and a 0.01 scale. Called
 //! with (target, source) it returns `[v, w]` of `T_source_target` (translation first; through
-//! the SE(3) exponential, DESIGN.md "Conventions").
+//! the SE(3) exponential, docs/architecture.md "Units and frames").
 
 use burn::config::Config;
 use burn::module::Module;

@@ -1,7 +1,7 @@
-//! The paper's three networks (shared/DESIGN.md, "Parameters"): the depth net and the plane
-//! net (ResNet18 encoder + U-Net decoder) and the egomotion net, each a burn `Module` built by
-//! its `Config`, with a width multiplier and input size for tiny test versions; ImageNet
-//! weight import for the encoder; a trainable-parameter count.
+//! The paper's three networks (docs/architecture.md, "Reference parameters"): the depth net and the
+//! plane net (ResNet18 encoder + U-Net decoder) and the egomotion net, each a burn `Module` built
+//! by its `Config`, with a width multiplier and input size for tiny test versions; ImageNet weight
+//! import for the encoder; a trainable-parameter count.
 
 mod depth;
 mod egomotion;

@@ -1,4 +1,4 @@
-//! The ground-plane net (shared/DESIGN.md, "Plane net"): the depth net's encoder and decoder
+//! The ground-plane net (docs/architecture.md, "Networks"): the depth net's encoder and decoder
 //! body, a 3x3 conv 32 → 1 and a sigmoid, giving a per-pixel ground probability.
 
 use burn::config::Config;

@@ -1,4 +1,4 @@
-//! The decoder body shared by the depth and plane nets (shared/DESIGN.md, "Depth net"): five
+//! The decoder body shared by the depth and plane nets (docs/architecture.md, "Networks"): five
 //! levels, coarsest first; each applies a 3x3 reflection-padded conv + ELU, nearest x2
 //! upsampling, adds the encoder skip of the same resolution (H/16 .. H/2), and a second
 //! conv + ELU. Widths come from the encoder's published channels (512-256-128-64-64-32 for the

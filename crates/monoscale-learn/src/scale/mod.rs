@@ -1,5 +1,5 @@
-//! Scale recovery (shared/DESIGN.md "Scale recovery"): a weighted least-squares ground-plane fit
-//! on predicted depth, the camera height it implies and the scale factor `s = h_known / ĥ` that
+//! Scale recovery (docs/architecture.md "Scale recovery"): a weighted least-squares ground-plane
+//! fit on predicted depth, the camera height it implies and the scale factor `s = h_known / ĥ` that
 //! the depth- and translation-scaling losses pull the networks toward.
 
 mod plane_fit;

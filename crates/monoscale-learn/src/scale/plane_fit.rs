@@ -53,9 +53,9 @@ impl GroundPlane {
     }
 }
 
-/// Fits the ground plane to predicted depth weighted by the plane network's mask (DESIGN.md
-/// "Scale recovery"): weights `w = mask³`; mask and depth subsampled by [`PLANE_DOWNSAMPLE`];
-/// points back-projected at their full-resolution pixel coordinates.
+/// Fits the ground plane to predicted depth weighted by the plane network's mask
+/// (docs/architecture.md "Scale recovery"): weights `w = mask³`; mask and depth subsampled by
+/// [`PLANE_DOWNSAMPLE`]; points back-projected at their full-resolution pixel coordinates.
 ///
 /// # Shapes
 /// `plane_mask` and `depth_m` `[B, 1, H, W]`, `inv_k` `[B, 3, 3]` (full-resolution intrinsics).

@@ -7,8 +7,8 @@
 //!
 //! Why: burn-flex's training batch norm (forward + backward) took 46 ms for the stem's
 //! 64-channel 96x320 map at batch 3 and about 140 ms over the encoder, 8 % of a training
-//! step; its group norm + ReLU about 40 ms over the egomotion net's training step. README
-//! "Networks" has the measurements.
+//! step; its group norm + ReLU about 40 ms over the egomotion net's training step.
+//! docs/performance.md has the measurements.
 
 mod flex;
 mod kernels;

@@ -4,7 +4,7 @@
 //!
 //! Why: burn's `Adam` composes the step out of about ten element-wise tensor ops, each a pass
 //! over the parameter; for the depth net's 13.6M parameters that was about 80 ms per step on
-//! 2 cores, 6 % of a training step. README "Networks" has the measurements.
+//! 2 cores, 6 % of a training step. docs/performance.md has the measurements.
 
 mod flex;
 mod kernels;

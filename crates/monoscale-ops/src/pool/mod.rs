@@ -3,7 +3,7 @@
 //! values and gradients either way (tested).
 //!
 //! Why: burn-flex's max pooling took 12.5 ms for the stem's 64x96x320 map at batch 1 (2
-//! cores), a tenth of the depth net's inference; README "Networks" has the measurements.
+//! cores), a tenth of the depth net's inference; docs/performance.md has the measurements.
 
 mod flex;
 mod kernels;

@@ -5,7 +5,7 @@
 //!
 //! Why: burn-flex's nearest interpolation took 36 ms over the decoder's five levels in a
 //! training step's forward + backward (batch 3, 192x640), 22 ms of it at the last level;
-//! README "Networks" has the measurements.
+//! docs/performance.md has the measurements.
 
 mod flex;
 pub(crate) mod kernels;
