@@ -23,8 +23,8 @@ use super::winograd;
 /// applied to `grad_out` (`[B, C_out, H_out, W_out]`); returns `[B, C_in, H, W]`.
 ///
 /// A stride-1 convolution takes [`input_grad_as_convolution`] (also with one output channel:
-/// the depth head's gradient then comes from a 9-deep matrix product per band instead of 288
-/// scattered rows, 4x faster at 192x640); strided ones scatter ([`input_grad_by_scatter`]).
+/// a shallow matrix product per band instead of scattered rows); strided ones scatter
+/// ([`input_grad_by_scatter`]). `conv::dispatch` decides.
 pub fn conv2d_input_grad(geo: &ConvGeometry, weight: &[f32], grad_out: &[f32]) -> Vec<f32> {
     check_lengths(geo, weight.len(), geo.c_out * geo.col_rows(), "weight");
     check_lengths(

@@ -30,10 +30,8 @@ const LONG: [usize; 2] = [1, 8];
 const ROWS_BUDGET: usize = 256 * 1024;
 
 /// Most output channels for which the direct kernel beats im2col + a matrix product: above
-/// this the product amortises the im2col copies. Measured one layer at a time at 192x640,
-/// batch 1, 2 cores: 3x3 stride 2 from 32 to 64 channels 0.62 -> 0.43 ms, from 64 to 128
-/// even, 128 to 256 and up 2x slower (fewer output rows than the threads want, rows shorter
-/// than a pixel block).
+/// this the product amortises the im2col copies, and the layers have fewer output rows than
+/// the threads want (docs/performance.md, "Kernel thresholds").
 const MAX_OUT_CHANNELS: usize = 64;
 
 /// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking at stride 1: with 3x3

@@ -37,6 +37,7 @@ pub enum ConvInput<'a> {
 
 impl<'a> ConvInput<'a> {
     /// Image `index` of the batch.
+    #[inline]
     pub(super) fn image(self, geo: &ConvGeometry, index: usize) -> ImageRows<'a> {
         let len = geo.input_len();
         match self {
@@ -49,6 +50,7 @@ impl<'a> ConvInput<'a> {
     }
 
     /// Values it holds: the plain input's or the half-resolution map's (plus the skip's).
+    #[inline]
     pub(super) fn check(self, geo: &ConvGeometry) {
         let len = geo.batch * geo.input_len();
         match self {
@@ -82,6 +84,7 @@ pub(super) enum ImageRows<'a> {
 
 impl ImageRows<'_> {
     /// The first `dst.len()` columns of input row `iy` of channel `channel`.
+    #[inline]
     pub(super) fn write_row(&self, geo: &ConvGeometry, channel: usize, iy: usize, dst: &mut [f32]) {
         let [h, w] = geo.input;
         match *self {
@@ -225,9 +228,7 @@ pub(super) const MIN_BAND_COLUMNS: usize = 32;
 /// layers with so few output rows that their forward bands
 /// ([`ConvGeometry::forward_bands`]) would multiply the weight by fewer than
 /// [`MIN_BAND_COLUMNS`] columns (the egomotion net's last layers, 3x10 and 2x5 for a 192x640
-/// input), and whose whole im2col matrix is small. With bands of 256 KiB the 6x20 layers
-/// split 1.3–1.6x faster; with one band per thread they stay banded (1.06–1.25x faster
-/// again).
+/// input), and whose whole im2col matrix is small (docs/performance.md, "Kernel thresholds").
 pub(in crate::conv) fn splits_channels(geo: &ConvGeometry) -> bool {
     let [_, out_w] = geo.output().unwrap_or([0, 0]);
     let whole = geo.col_rows() * geo.output_len() / geo.c_out.max(1);

@@ -11,6 +11,7 @@ pub(super) struct Mat {
 }
 
 impl Mat {
+    #[inline]
     pub(super) fn new(ptr: *mut f32, row_stride: usize, col_stride: usize) -> Self {
         Self {
             ptr,
@@ -63,6 +64,7 @@ unsafe impl Send for SharedMut {}
 unsafe impl Sync for SharedMut {}
 
 impl SharedMut {
+    #[inline]
     pub(super) fn get(self) -> *mut f32 {
         self.0
     }

@@ -7,16 +7,13 @@ use rayon::prelude::*;
 
 use crate::window::inside_outputs;
 
-/// Largest im2col matrix of one forward band in `f32`s (4 MiB; [`ConvGeometry::forward_bands`]).
-/// Measured one layer at a time on the nets' im2col layers at 192x640 (2 cores, AVX-512,
-/// alternating with the 256 KiB bands of the backward kernels, min of 25): 1.06–1.26x faster
-/// on every layer; 1 MiB mixed (0.72–1.19x).
+/// Largest im2col matrix of one forward band in `f32`s (4 MiB; [`ConvGeometry::forward_bands`]):
+/// few large bands pack the weight once per band (docs/performance.md, "Kernel thresholds").
 pub(super) const FORWARD_BAND_BUDGET: usize = 1024 * 1024;
 
-/// Target size of one band's im2col buffer in `f32`s (256 KiB) for the backward kernels: a fraction of a current x86
-/// core's L2 cache, leaving room for the panels `gemm` packs. Measured on the nets at 192x640
-/// (2 cores, AVX-512): 128 KiB–1 MiB within 5 % of each other for training; 2 MiB and more
-/// 20–40 % slower for inference.
+/// Target size of one band's im2col buffer in `f32`s (256 KiB) for the backward kernels: a
+/// fraction of a current x86 core's L2 cache, leaving room for the panels `gemm` packs
+/// (docs/performance.md, "Kernel thresholds").
 pub(super) const BAND_BUDGET: usize = 64 * 1024;
 
 /// Output channels up to which bands are streamed ([`ConvGeometry::streams`]).
@@ -56,6 +53,7 @@ pub enum Border {
 impl ConvGeometry {
     /// Output height and width, or `None` when a stride is zero, a side is empty, or the
     /// kernel does not fit the padded input.
+    #[inline]
     pub fn output(&self) -> Option<[usize; 2]> {
         let side = |axis: usize| {
             let padded = self.input[axis] + 2 * self.padding[axis];
@@ -71,6 +69,7 @@ impl ConvGeometry {
     }
 
     /// True when every size is non-zero and the output is non-empty.
+    #[inline]
     pub fn is_valid(&self) -> bool {
         self.batch > 0 && self.c_in > 0 && self.c_out > 0 && self.output().is_some()
     }
@@ -78,21 +77,24 @@ impl ConvGeometry {
     /// True when bands are computed one im2col row at a time (axpy and dot products) rather
     /// than as an im2col matrix and a matrix product: for a handful of output channels (the
     /// 32 → 1 depth and mask heads) the matrix product is a matrix-vector product that
-    /// cannot amortise building and packing a `C_in·k_h·k_w`-row matrix (measured: the depth
-    /// head at 192x640 took about 30 ms that way).
+    /// cannot amortise building and packing a `C_in·k_h·k_w`-row matrix.
+    #[inline]
     pub(super) fn streams(&self) -> bool {
         self.c_out <= STREAMED_MAX_OUT
     }
 
     /// Rows of the im2col matrix: `C_in·k_h·k_w`.
+    #[inline]
     pub(super) fn col_rows(&self) -> usize {
         self.c_in * self.kernel[0] * self.kernel[1]
     }
 
+    #[inline]
     pub(super) fn input_len(&self) -> usize {
         self.c_in * self.input[0] * self.input[1]
     }
 
+    #[inline]
     pub(super) fn output_len(&self) -> usize {
         let [h, w] = self.output().unwrap_or([0, 0]);
         self.c_out * h * w
@@ -130,6 +132,7 @@ impl ConvGeometry {
     }
 
     /// The input rows (inside the image) that output rows `rows` read.
+    #[inline]
     pub(super) fn input_rows_of(&self, rows: std::ops::Range<usize>) -> std::ops::Range<usize> {
         let first = (rows.start * self.stride[0]).saturating_sub(self.padding[0]);
         let end = ((rows.end - 1) * self.stride[0] + self.kernel[0])
@@ -140,6 +143,7 @@ impl ConvGeometry {
 
     /// Offset of a band's first output value (its first row in output channel 0) in the
     /// `[B, C_out, H_out, W_out]` output.
+    #[inline]
     pub(super) fn band_start(&self, band: &Band) -> usize {
         let [_, out_w] = self.output().unwrap_or([0, 0]);
         band.image * self.output_len() + band.rows.start * out_w
@@ -184,6 +188,7 @@ pub(super) struct Band {
 }
 
 /// `(channel, ky, kx)` of im2col row `row`.
+#[inline]
 pub(super) fn split_col_row(geo: &ConvGeometry, row: usize) -> (usize, usize, usize) {
     let taps = geo.kernel[0] * geo.kernel[1];
     (
@@ -195,6 +200,7 @@ pub(super) fn split_col_row(geo: &ConvGeometry, row: usize) -> (usize, usize, us
 
 /// The input row that output row `oy` reads through kernel row `ky`; `None` for a zero
 /// padding row.
+#[inline]
 pub(super) fn input_row(geo: &ConvGeometry, oy: usize, ky: usize) -> Option<usize> {
     let padded = oy * geo.stride[0] + ky; // row in the padded input
     match geo.border {
@@ -206,12 +212,14 @@ pub(super) fn input_row(geo: &ConvGeometry, oy: usize, ky: usize) -> Option<usiz
 }
 
 /// Input column read by output column `ox` through kernel column `kx`, for a reflected border.
+#[inline]
 pub(super) fn reflect_column(geo: &ConvGeometry, ox: usize, kx: usize) -> usize {
     reflect(ox * geo.stride[1] + kx, geo.padding[1], geo.input[1])
 }
 
 /// The input row that row `padded_row` of the padded input holds: `None` for a zero padding
 /// row and past the padded image (which only blocks overhanging the output read).
+#[inline]
 pub(super) fn padded_source_row(geo: &ConvGeometry, padded_row: usize) -> Option<usize> {
     let (h, ph) = (geo.input[0], geo.padding[0]);
     match geo.border {
@@ -245,6 +253,7 @@ pub(super) fn fill_border_columns(geo: &ConvGeometry, row: &mut [f32]) {
 
 /// Index into a side of `len` of position `padded` in the reflection-padded side (`pad` extra
 /// on each end, `pad < len`): −1 → 1, len → len − 2.
+#[inline]
 pub(super) fn reflect(padded: usize, pad: usize, len: usize) -> usize {
     if padded < pad {
         pad - padded
@@ -257,6 +266,7 @@ pub(super) fn reflect(padded: usize, pad: usize, len: usize) -> usize {
 
 /// The output columns `[first, last)` whose input column through kernel column `kx` lies inside
 /// the image (the others read zero padding).
+#[inline]
 pub(super) fn valid_columns(geo: &ConvGeometry, kx: usize) -> (usize, usize) {
     let [_, out_w] = geo.output().expect("valid geometry");
     inside_outputs(out_w, geo.input[1], geo.stride[1], geo.padding[1], kx)
@@ -292,6 +302,7 @@ pub(super) fn sum_vectors(mut parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
 }
 
 /// Panics unless `geo` is valid and `got == expected`, naming the operand `what`.
+#[inline]
 pub(super) fn check_lengths(geo: &ConvGeometry, got: usize, expected: usize, what: &str) {
     assert!(geo.is_valid(), "invalid convolution geometry {geo:?}");
     assert_eq!(got, expected, "{what} length for {geo:?}");

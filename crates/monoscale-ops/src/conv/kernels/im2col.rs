@@ -34,9 +34,8 @@ pub(super) fn im2col(
 }
 
 /// Reads per input value of the gather (`k_h·k_w / (s_h·s_w)`) from which [`im2col`] splits
-/// strided rows into column phases. Measured one after the other at batch 1: 12 (7x7 stride 2)
-/// 10–30 % faster for the egomotion input conv and within ±12 % for the ResNet stem, 6 (5x5
-/// stride 2) faster in two of three runs, 2 (3x3 stride 2) up to 1.4x slower.
+/// strided rows into column phases: the 7x7 and 5x5 stride-2 layers, not 3x3 stride 2
+/// (docs/performance.md, "Kernel thresholds").
 pub(super) const MIN_READS_TO_SPLIT: usize = 4;
 
 /// True when [`im2col`] goes through [`im2col_strided`].
@@ -149,6 +148,7 @@ pub(super) fn for_each_gathered_row(
 }
 
 /// The input row that im2col row `row` reads for output row `oy`, or `None` for zero padding.
+#[inline]
 pub(super) fn source_row<'a>(
     geo: &ConvGeometry,
     image: &'a [f32],

@@ -36,11 +36,9 @@ const TILE_BUDGET: usize = 256 * 1024;
 /// 3-channel stem is 7x7 anyway; the 8-channel egomotion input is 7x7).
 const MIN_INPUT_CHANNELS: usize = 16;
 
-/// Output pixels per input channel from which Winograd beats im2col. Measured one after the
-/// other on the depth net's 3x3 layers at 192x640, batch 1, 2 cores (three runs each, with
-/// F(2x2)): 1.1–1.6x faster at 96x320 and 192x640 (32–64 channels), 1.0–1.2x for 128
-/// channels at 24x80, even for 64 channels at 48x160; 0.45–0.5x for 256 channels at 12x40
-/// (1.9 pixels per channel) and 0.2–0.25x for 512 channels at 6x20.
+/// Output pixels per input channel from which Winograd beats im2col: below it (the deep
+/// low-resolution layers) the transformed filters are not amortised over enough tiles
+/// (docs/performance.md, "Kernel thresholds").
 const PIXELS_PER_INPUT_CHANNEL: usize = 4;
 
 /// True for the convolutions these kernels compute faster than im2col: 3x3, stride 1, at
