@@ -1,10 +1,10 @@
 //! Depth metrics of Eigen et al. (NeurIPS 2014) as monocular-depth work reports them
 //! (docs/architecture.md, "Evaluation protocols"): per image, over pixels inside the Garg crop
-//! whose ground truth lies in `(min_depth_m, max_depth_m)`, the prediction is scaled (none, median
-//! ratio or a given factor), clamped to `[min_depth_m, max_depth_m]`, and `abs_rel = mean |d - d̂|
-//! / d`, `sq_rel = mean (d - d̂)² / d`, `rmse = sqrt(mean (d - d̂)²)`, `rmse_log = sqrt(mean (ln d
-//! - ln d̂)²)`, `a_k = fraction with max(d/d̂, d̂/d) < 1.25^k`; the reported numbers are means over
-//! images.
+//! whose ground truth lies in `(min_depth_m, max_depth_m)`, the prediction is scaled (none,
+//! median ratio or a given factor), clamped to `[min_depth_m, max_depth_m]`, and
+//! `abs_rel = mean |d - d̂| / d`, `sq_rel = mean (d - d̂)² / d`, `rmse = sqrt(mean (d - d̂)²)`,
+//! `rmse_log = sqrt(mean (ln d - ln d̂)²)`, `a_k = fraction with max(d/d̂, d̂/d) < 1.25^k`;
+//! the reported numbers are means over images.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};

@@ -1,6 +1,7 @@
-//! The depth net (docs/architecture.md, "Networks"): ResNet18 encoder, the shared U-Net decoder, a
-//! 3x3 conv to one channel and a sigmoid at full resolution, mapped to metres by `disp = 1/max +
-//! (1/min - 1/max) * sigmoid(x)`, `depth = 1/disp` (docs/architecture.md "Units and frames").
+//! The depth net (docs/architecture.md, "Networks"): ResNet18 encoder, the shared U-Net
+//! decoder, a 3x3 conv to one channel and a sigmoid at full resolution, mapped to metres by
+//! `disp = 1/max + (1/min - 1/max) * sigmoid(x)`, `depth = 1/disp` (docs/architecture.md,
+//! "Units and frames").
 
 use burn::config::Config;
 use burn::module::Module;

@@ -1,5 +1,5 @@
-//! The paper's three networks (docs/architecture.md, "Reference parameters"): the depth net and the
-//! plane net (ResNet18 encoder + U-Net decoder) and the egomotion net, each a burn `Module` built
+//! The paper's three networks (docs/architecture.md, "Networks"): the depth net and the plane
+//! net (ResNet18 encoder + U-Net decoder) and the egomotion net, each a burn `Module` built
 //! by its `Config`, with a width multiplier and input size for tiny test versions; ImageNet weight
 //! import for the encoder; a trainable-parameter count.
 
