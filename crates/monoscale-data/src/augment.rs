@@ -1,4 +1,4 @@
-//! Training augmentation (docs/architecture.md, "Augmentation"): colour jitter with p = 0.5
+//! Training augmentation (docs/architecture.md, "Reference parameters"): colour jitter with p = 0.5
 //! (brightness, contrast, saturation 0.2; hue 0.1) for the network-input copies only, and a
 //! horizontal flip with p = 0.5 applied identically to the three frames, their flow and the
 //! intrinsics (`cx -> W - 1 - cx`, pixel centres at integers). Draws come from a seeded generator, so a seed fixes them.

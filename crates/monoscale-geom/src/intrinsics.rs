@@ -10,7 +10,7 @@ use crate::GeomError;
 /// `u` covers `[u - 1/2, u + 1/2]`, so an image `W` pixels wide spans `[-1/2, W - 1/2]`.
 /// Hence a resize by `s` maps a principal point `c` to `(c + 1/2) s - 1/2` (the image's edges
 /// stay its edges) and a horizontal flip maps pixel `u` to `W - 1 - u`, so `cx` to
-/// `W - 1 - cx` (docs/architecture.md, "Conventions").
+/// `W - 1 - cx` (docs/architecture.md, "Units and frames").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
     /// Focal length along `u`, pixels.
@@ -36,7 +36,7 @@ impl Intrinsics {
     }
 
     /// KITTI-like intrinsics for a `width` x `height` image: `fx = 0.58 W`, `fy = 1.92 H`,
-    /// `cx = 0.5 W`, `cy = 0.5 H` (the synthetic world's default, docs/architecture.md "Synthetic world").
+    /// `cx = 0.5 W`, `cy = 0.5 H` (the synthetic world's default, docs/architecture.md, "The synthetic world").
     pub fn kitti_like(width: u32, height: u32) -> Self {
         let (w, h) = (f64::from(width), f64::from(height));
         Self {

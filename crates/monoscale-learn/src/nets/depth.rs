@@ -1,6 +1,7 @@
-//! The depth net (shared/DESIGN.md, "Depth net"): ResNet18 encoder, the shared U-Net decoder,
-//! a 3x3 conv to one channel and a sigmoid at full resolution, mapped to metres by
-//! `disp = 1/max + (1/min - 1/max) * sigmoid(x)`, `depth = 1/disp` (DESIGN.md "Conventions").
+//! The depth net (docs/architecture.md, "Networks"): ResNet18 encoder, the shared U-Net
+//! decoder, a 3x3 conv to one channel and a sigmoid at full resolution, mapped to metres by
+//! `disp = 1/max + (1/min - 1/max) * sigmoid(x)`, `depth = 1/disp` (docs/architecture.md,
+//! "Units and frames").
 
 use burn::config::Config;
 use burn::module::Module;
@@ -9,7 +10,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::resnet::{EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig};
 use super::unet::{ReflectConv3x3, UNetDecoder};
-use crate::conv::Activation;
+use monoscale_ops::activation::Activation;
 
 /// Configuration of [`DepthDecoder`].
 #[derive(Config, Debug)]
@@ -27,16 +28,16 @@ impl DepthDecoderConfig {
     pub fn validate(&self) -> Result<(), NetError> {
         if !(self.min_depth_m.is_finite() && self.min_depth_m > 0.0) {
             return Err(NetError::BadConfig {
-                field: "min_depth_m",
+                field: "decoder.min_depth_m",
                 value: self.min_depth_m.to_string(),
                 expected: "a finite depth > 0 m",
             });
         }
         if !(self.max_depth_m.is_finite() && self.max_depth_m > self.min_depth_m) {
             return Err(NetError::BadConfig {
-                field: "max_depth_m",
+                field: "decoder.max_depth_m",
                 value: self.max_depth_m.to_string(),
-                expected: "a finite depth greater than min_depth_m",
+                expected: "a finite depth greater than decoder.min_depth_m",
             });
         }
         Ok(())

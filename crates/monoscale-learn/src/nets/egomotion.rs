@@ -1,9 +1,9 @@
-//! The egomotion net (shared/DESIGN.md, "Egomotion net"): target RGB, source RGB and the
+//! The egomotion net (docs/architecture.md, "Networks"): target RGB, source RGB and the
 //! optical flow between them (8 channels) through 7 blocks of weight-standardised conv +
 //! GroupNorm + ReLU (stride 2), a 1x1 conv to 6, the spatial mean and a scale per half
 //! (translation, rotation). Called
 //! with (target, source) it returns `[v, w]` of `T_source_target` (translation first; through
-//! the SE(3) exponential, DESIGN.md "Conventions").
+//! the SE(3) exponential, docs/architecture.md "Units and frames").
 
 use burn::config::Config;
 use burn::module::Module;
@@ -13,8 +13,9 @@ use burn::tensor::{Device, Tensor};
 
 use super::NetError;
 use super::input::{check_shape, check_width_multiplier, scaled_width, stack_egomotion_input};
-use crate::conv::{self, Activation};
-use crate::norm;
+use monoscale_ops::activation::Activation;
+use monoscale_ops::conv;
+use monoscale_ops::norm;
 
 /// Kernel sizes of the 7 blocks.
 const KERNELS: [usize; 7] = [7, 5, 3, 3, 3, 3, 3];
@@ -39,7 +40,7 @@ pub struct EgomotionNetConfig {
     /// Scale on the translation half `v` of the averaged 6-vector, metres per unit of net
     /// output. The reference scales all six outputs by 0.01 in its 30 m depth unit, i.e. 0.3 m
     /// of translation per unit; in metres 0.01 gives starting motions about 50 times too small
-    /// to learn from (docs/architecture.md, "Egomotion net"), so the default is the reference's
+    /// to learn from (docs/architecture.md, "Networks"), so the default is the reference's
     /// factor restated in metres.
     #[config(default = 0.3)]
     pub translation_scale: f64,

@@ -1,4 +1,4 @@
-//! The ground-plane net (shared/DESIGN.md, "Plane net"): the depth net's encoder and decoder
+//! The ground-plane net (docs/architecture.md, "Networks"): the depth net's encoder and decoder
 //! body, a 3x3 conv 32 → 1 and a sigmoid, giving a per-pixel ground probability.
 
 use burn::config::Config;
@@ -8,7 +8,7 @@ use burn::tensor::{Device, Tensor};
 use super::NetError;
 use super::resnet::{EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig};
 use super::unet::{ReflectConv3x3, UNetDecoder};
-use crate::conv::Activation;
+use monoscale_ops::activation::Activation;
 
 /// Configuration of [`PlaneDecoder`]; its widths all come from the encoder.
 #[derive(Config, Debug)]
@@ -27,7 +27,7 @@ impl PlaneDecoderConfig {
     ) -> Result<PlaneDecoder, NetError> {
         if self.mask_channels == 0 {
             return Err(NetError::BadConfig {
-                field: "plane decoder mask_channels",
+                field: "decoder.mask_channels",
                 value: "0".into(),
                 expected: "at least 1",
             });

@@ -45,8 +45,8 @@ pub struct ModelConfig {
     pub min_depth_m: f64,
     /// Largest depth the depth net can output, metres.
     pub max_depth_m: f64,
-    /// Metres of translation per unit of egomotion output (docs/architecture.md, "Egomotion
-    /// net": 0.3 is the reference's 0.01 in its 30 m unit).
+    /// Metres of translation per unit of egomotion output (docs/architecture.md, "Networks":
+    /// 0.3 is the reference's 0.01 in its 30 m unit).
     pub translation_scale: f64,
     /// Radians of rotation per unit of egomotion output.
     pub rotation_scale: f64,
@@ -124,7 +124,7 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Network sizes.
     pub model: ModelConfig,
-    /// Loss weights (docs/architecture.md, "Losses").
+    /// Loss weights (docs/architecture.md, "Paper to code").
     pub loss: LossConfig,
     /// Batches.
     pub data: DataConfig,

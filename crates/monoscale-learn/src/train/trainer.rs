@@ -22,8 +22,8 @@ use super::{DataSource, TrainBatch, TrainConfig, TrainError};
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
 use crate::losses::{LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
-use crate::optim::FusedAdamConfig;
 use crate::scale::GroundPlane;
+use monoscale_ops::optim::FusedAdamConfig;
 
 /// The paper's three training stages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -21,9 +21,12 @@ use rayon::prelude::*;
 use crate::scratch::Scratch;
 use crate::zeros::zeros;
 
-use super::{
-    Band, ConvGeometry, ConvInput, Epilogue, ImageRows, Mat, SharedMut, fill_border_columns,
-    for_each_band_chunk, map_band_chunks, matmul, padded_source_row, sum_vectors,
+use super::epilogue::Epilogue;
+use super::forward::{ConvInput, ImageRows};
+use super::gemm::{Mat, SharedMut, matmul};
+use super::geometry::{
+    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, map_band_chunks,
+    padded_source_row, sum_vectors,
 };
 
 /// Target size of one band's transformed input in `f32`s (1 MiB).
@@ -33,18 +36,16 @@ const TILE_BUDGET: usize = 256 * 1024;
 /// 3-channel stem is 7x7 anyway; the 8-channel egomotion input is 7x7).
 const MIN_INPUT_CHANNELS: usize = 16;
 
-/// Output pixels per input channel from which Winograd beats im2col. Measured one after the
-/// other on the depth net's 3x3 layers at 192x640, batch 1, 2 cores (three runs each, with
-/// F(2x2)): 1.1–1.6x faster at 96x320 and 192x640 (32–64 channels), 1.0–1.2x for 128
-/// channels at 24x80, even for 64 channels at 48x160; 0.45–0.5x for 256 channels at 12x40
-/// (1.9 pixels per channel) and 0.2–0.25x for 512 channels at 6x20.
+/// Output pixels per input channel from which Winograd beats im2col: below it (the deep
+/// low-resolution layers) the transformed filters are not amortised over enough tiles
+/// (docs/performance.md, "Kernel thresholds").
 const PIXELS_PER_INPUT_CHANNEL: usize = 4;
 
 /// True for the convolutions these kernels compute faster than im2col: 3x3, stride 1, at
 /// least [`MIN_INPUT_CHANNELS`] inputs, more than a handful of outputs (the heads stream), and
 /// at least [`PIXELS_PER_INPUT_CHANNEL`] output pixels per input channel, so the larger
 /// transformed filters are amortised over enough tiles.
-pub(super) fn applies(geo: &ConvGeometry) -> bool {
+pub(in crate::conv) fn applies(geo: &ConvGeometry) -> bool {
     let out_pixels = geo.output().map_or(0, |[h, w]| h * w);
     geo.kernel == [3, 3]
         && geo.stride == [1, 1]

@@ -10,9 +10,11 @@
 //! 16 → 32 and 32 → 64 layers, the 3 → 64 stem), and 1 channel × 128 pixels for the 32 → 1
 //! heads, one output channel at a time.
 
-use super::{
-    Band, ConvGeometry, Epilogue, SharedMut, fill_border_columns, for_each_band_chunk,
-    padded_source_row, split_into_bands,
+use super::epilogue::Epilogue;
+use super::gemm::SharedMut;
+use super::geometry::{
+    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, padded_source_row,
+    split_into_bands,
 };
 use crate::scratch::Scratch;
 
@@ -28,10 +30,8 @@ const LONG: [usize; 2] = [1, 8];
 const ROWS_BUDGET: usize = 256 * 1024;
 
 /// Most output channels for which the direct kernel beats im2col + a matrix product: above
-/// this the product amortises the im2col copies. Measured one layer at a time at 192x640,
-/// batch 1, 2 cores: 3x3 stride 2 from 32 to 64 channels 0.62 -> 0.43 ms, from 64 to 128
-/// even, 128 to 256 and up 2x slower (fewer output rows than the threads want, rows shorter
-/// than a pixel block).
+/// this the product amortises the im2col copies, and the layers have fewer output rows than
+/// the threads want (docs/performance.md, "Kernel thresholds").
 const MAX_OUT_CHANNELS: usize = 64;
 
 /// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking at stride 1: with 3x3
@@ -44,7 +44,7 @@ const MAX_LONG_CHANNELS: usize = 4;
 /// True for the convolutions the direct kernel computes faster than the other kernels, on
 /// CPUs with AVX-512F: large kernels (5x5 and up) or stride 2 with 8–64 outputs, and any
 /// kernel with at most [`MAX_LONG_CHANNELS`] outputs.
-pub(super) fn applies(geo: &ConvGeometry) -> bool {
+pub(in crate::conv) fn applies(geo: &ConvGeometry) -> bool {
     let wide = (geo.kernel[0] * geo.kernel[1] >= MIN_TAPS || geo.stride == [2, 2])
         && (WIDE[0]..=MAX_OUT_CHANNELS).contains(&geo.c_out);
     std::arch::is_x86_feature_detected!("avx512f")
