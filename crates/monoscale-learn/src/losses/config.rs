@@ -11,7 +11,10 @@ use super::LossTerm;
 /// they are metres. The scale-free terms (photometric, smoothness, depth consistency, `L_DS`)
 /// are unaffected, but a term linear in metres (`L_TS`, pose consistency, pose supervision,
 /// `L_cam`) is 30 times larger here for the same geometry, so with these same weights it
-/// counts 30 times more against the others than in the reference.
+/// counts 30 times more against the others than in the reference. The checked-in training
+/// presets therefore restate those weights for metres (pose consistency 5 / 30, translation
+/// scaling 0.6 / 30; docs/training.md has the experiment); the defaults here stay the
+/// reference's numbers.
 #[derive(Config, Debug)]
 pub struct LossConfig {
     /// SSIM share `α` of the photometric error `α (1 - SSIM) / 2 + (1 - α) L1`.
