@@ -6,7 +6,9 @@ torchvision's layout, the additive-skip U-Net depth decoder, the weight-standard
 egomotion net), times the same workloads on the CPU and prints one JSON object:
 
   infer_depth_s, infer_egomotion_s, infer_s   depth + egomotion inference, batch 1
-  train_s                                     one training step on a 3-frame sample
+  train_s, train_nets_only_s                  one nets-only training step on a 3-frame sample
+                                              (placeholder loss; torch_train_step.py times
+                                              the full iteration)
   depth_params, egomotion_params              trainable parameters (monoscale checks they
                                               equal its own: the same architectures)
 
@@ -19,6 +21,7 @@ Usage: torch_nets.py [--threads 2] [--height 192 --width 640]
 
 import argparse
 import json
+import math
 import time
 
 import torch
@@ -32,6 +35,12 @@ EGO_WIDTHS = [16, 32, 64, 128, 256, 256, 256]
 
 def normalize(x):
     return (x - 0.45) / 0.22
+
+
+def scaled_width(channels, width_multiplier):
+    """A reference channel count times the multiplier, rounded half away from zero (Rust's
+    `f64::round`), at least 1: monoscale's `scaled_width`."""
+    return max(1, int(math.floor(channels * width_multiplier + 0.5)))
 
 
 class BasicBlock(nn.Module):
@@ -54,9 +63,10 @@ class BasicBlock(nn.Module):
 
 
 class Encoder(nn.Module):
-    def __init__(self):
+    def __init__(self, width_multiplier=1.0):
         super().__init__()
-        w = ENC_WIDTHS
+        w = [scaled_width(c, width_multiplier) for c in ENC_WIDTHS]
+        self.channels = w
         self.conv1 = nn.Conv2d(3, w[0], 7, 2, 3, bias=False)
         self.bn1 = nn.BatchNorm2d(w[0])
         layers = []
@@ -85,11 +95,11 @@ class ReflectConv(nn.Module):
 
 
 class DepthNet(nn.Module):
-    def __init__(self, min_depth=1.8, max_depth=80.0):
+    def __init__(self, min_depth=1.8, max_depth=80.0, width_multiplier=1.0):
         super().__init__()
-        self.encoder = Encoder()
-        c = ENC_WIDTHS
-        outs = [c[3], c[2], c[1], c[0], c[0] // 2]
+        self.encoder = Encoder(width_multiplier)
+        c = self.encoder.channels
+        outs = [c[3], c[2], c[1], c[0], max(1, c[0] // 2)]
         ins = [c[4]] + outs[:-1]
         self.conv_in = nn.ModuleList(ReflectConv(i, o) for i, o in zip(ins, outs))
         self.conv_out = nn.ModuleList(ReflectConv(o, o) for o in outs)
@@ -97,7 +107,8 @@ class DepthNet(nn.Module):
         self.min_disp, self.max_disp = 1.0 / max_depth, 1.0 / min_depth
         self.min_depth, self.max_depth = min_depth, max_depth
 
-    def forward(self, image):
+    def body(self, image):
+        """Encoder and decoder body: the 32-channel full-resolution map before the head."""
         f = self.encoder(image)
         skips = [f[3], f[2], f[1], f[0], None]
         x = f[4]
@@ -106,8 +117,18 @@ class DepthNet(nn.Module):
             if skip is not None:
                 x = x + skip
             x = F.elu(conv_out(x))
-        disp = self.min_disp + (self.max_disp - self.min_disp) * torch.sigmoid(self.head(x))
+        return x
+
+    def forward(self, image):
+        disp = self.min_disp + (self.max_disp - self.min_disp) * torch.sigmoid(self.head(self.body(image)))
         return disp, (1.0 / disp).clamp(self.min_depth, self.max_depth)
+
+
+class PlaneNet(DepthNet):
+    """The plane net: the depth net's encoder and decoder body, a 3x3 conv 32 -> 1, sigmoid."""
+
+    def forward(self, image):
+        return torch.sigmoid(self.head(self.body(image)))
 
 
 class WsConv(nn.Conv2d):
@@ -120,18 +141,21 @@ class WsConv(nn.Conv2d):
 
 
 class EgomotionNet(nn.Module):
-    def __init__(self):
+    def __init__(self, width_multiplier=1.0, groups=16, translation_scale=0.3, rotation_scale=0.01):
         super().__init__()
         blocks, cin = [], 8
         for k, c in zip(EGO_KERNELS, EGO_WIDTHS):
-            blocks += [WsConv(cin, c, k, 2, k // 2, bias=False), nn.GroupNorm(16, c), nn.ReLU()]
+            c = -(-scaled_width(c, width_multiplier) // groups) * groups  # a multiple of groups
+            blocks += [WsConv(cin, c, k, 2, k // 2, bias=False), nn.GroupNorm(groups, c), nn.ReLU()]
             cin = c
         self.blocks = nn.Sequential(*blocks)
         self.pose = nn.Conv2d(cin, 6, 1)
+        self.translation_scale, self.rotation_scale = translation_scale, rotation_scale
 
     def forward(self, target, source, flow):
         x = torch.cat([normalize(target), normalize(source), flow], 1)
-        return self.pose(self.blocks(x)).mean(dim=(2, 3)) * 0.01
+        pose = self.pose(self.blocks(x)).mean(dim=(2, 3))
+        return torch.cat([pose[:, :3] * self.translation_scale, pose[:, 3:] * self.rotation_scale], 1)
 
 
 def best_time(fn, iters, warmup=1):
@@ -203,6 +227,7 @@ def main():
         "infer_egomotion_s": infer_ego,
         "infer_s": infer_depth + infer_ego,
         "train_s": train,
+        "train_nets_only_s": train,
         "depth_params": param_count(depth),
         "egomotion_params": param_count(ego),
     }))
