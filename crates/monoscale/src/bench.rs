@@ -1,7 +1,9 @@
-//! `monoscale bench nets`: times depth + egomotion inference (batch 1) and one training step
-//! (forward + backward + Adam on a 3-frame sample: depth on the 3 frames, egomotion on the 2
-//! forward and 2 inverse pairs) with burn, then runs `bench/torch_nets.py` (the same
-//! architectures in PyTorch, CPU) in the same invocation when a Python with torch is
+//! `monoscale bench nets`: times depth + egomotion inference (batch 1) and one nets-only
+//! training step (forward + backward + Adam on a 3-frame sample: depth on the 3 frames,
+//! egomotion on the 2 forward and 2 inverse pairs, with a placeholder loss instead of the warp,
+//! the loss terms and the plane fit; `monoscale bench train` times the full iteration) with
+//! burn, then runs `bench/torch_nets.py` (the same architectures in PyTorch, CPU) in the same
+//! invocation when a Python with torch is
 //! available, and prints the ratios (PyTorch time / monoscale time: > 1 means faster). The
 //! two sides take turns for `--rounds` rounds and each reports the minimum over all its timed
 //! runs after a warm-up (the machine may be shared; the least disturbed run is the one to
@@ -27,8 +29,12 @@ use serde_json::{Value, json};
 /// What to benchmark.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
-    /// The depth and egomotion nets against PyTorch on the same machine.
+    /// The depth and egomotion nets against PyTorch on the same machine (inference, and a
+    /// nets-only training step with a placeholder loss).
     Nets(NetsBenchArgs),
+    /// One full stage-3 training iteration (loader batch, nets, warp, every loss term, plane
+    /// fit, backward, Adam) against PyTorch doing the same iteration.
+    Train(crate::bench_train::TrainBenchArgs),
 }
 
 /// Options of `monoscale bench nets`.
@@ -55,7 +61,7 @@ pub struct NetsBenchArgs {
     /// Timed inference repetitions (the minimum is reported; one warm-up run precedes them).
     #[arg(long, default_value_t = 5)]
     infer_iters: usize,
-    /// Timed training-step repetitions (minimum; one warm-up step precedes them).
+    /// Timed nets-only training-step repetitions (minimum; one warm-up step precedes them).
     #[arg(long, default_value_t = 3)]
     train_iters: usize,
     /// Python interpreter with torch for the comparison ("none" skips it).
@@ -80,6 +86,7 @@ pub struct NetsBenchArgs {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Nets(args) => bench_nets(&args),
+        BenchCommand::Train(args) => crate::bench_train::run(&args),
     }
 }
 
@@ -148,7 +155,8 @@ fn time_inference(
     Ok((depth_s, ego_s, params))
 }
 
-/// Seconds of one training step (forward + backward + Adam for both nets).
+/// Seconds of one nets-only training step (forward + backward + Adam for both nets, with a
+/// placeholder loss: no warp, loss terms or plane fit).
 fn time_training(args: &NetsBenchArgs, device: &Device) -> anyhow::Result<f64> {
     let device = device.clone().autodiff();
     let (h, w) = (args.train_height, args.train_width);
@@ -331,6 +339,8 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         "infer_egomotion_s": infer_ego_s,
         "infer_s": infer_s,
         "train_s": train_s,
+        "train_nets_only_s": train_s,
+        "train_scope": "nets only: forward + backward + Adam with a placeholder loss (mean disparity + mean squared pose); no warp, loss terms or plane fit (see `monoscale bench train`)",
         "statistic": "minimum over the timed runs after one warm-up, over all rounds",
         "rounds": args.rounds.max(1),
         "depth_params": params.depth,
@@ -339,6 +349,7 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         "torch_skipped": torch.as_ref().err(),
         "infer_ratio_vs_torch": ratio("infer_s", infer_s),
         "train_ratio_vs_torch": ratio("train_s", train_s),
+        "train_nets_only_ratio_vs_torch": ratio("train_s", train_s),
     });
     if args.json {
         println!("{report}");
@@ -366,7 +377,10 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
     row("egomotion inference", infer_ego_s, "infer_egomotion_s");
     row("inference total", infer_s, "infer_s");
     row(
-        &format!("training step {}x{}", args.train_height, args.train_width),
+        &format!(
+            "training step, nets only {}x{}",
+            args.train_height, args.train_width
+        ),
         train_s,
         "train_s",
     );

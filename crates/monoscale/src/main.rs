@@ -3,6 +3,7 @@
 
 mod allocator;
 mod bench;
+mod bench_train;
 mod data;
 mod demo;
 mod eval;
@@ -31,7 +32,7 @@ enum Command {
     Data(data::DataArgs),
     /// Evaluate odometry, depth or scale factors against ground truth.
     Eval(eval::EvalArgs),
-    /// Time the networks (and compare them with PyTorch).
+    /// Time the networks and a full training step (and compare them with PyTorch).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
     /// Render the built-in synthetic dataset (KITTI odometry layout, exact depth and poses).
