@@ -8,10 +8,10 @@
 //! warm-up step and `--iters` steps and keeps the fastest, so the headline `train_step_s` is
 //! the minimum over all timed steps of all rounds. The step excludes waiting for the loader
 //! and copying its batch into tensors (PyTorch's input preparation is excluded too); the wait
-//! is reported apart. A separate instrumented pass calls the same library functions in the
-//! same order as `depth_pose_objective`, syncing after each phase, to split the time into nets,
-//! warp + losses, plane fit, backward and optimiser; its loss total is checked against
-//! `depth_pose_objective` once, so the two cannot drift apart unnoticed.
+//! is reported apart. A separate instrumented pass runs the same objective with a phase clock
+//! (`depth_pose_objective_timed`, which waits for each phase's results before it reports the
+//! phase's end) to split the time into nets, warp + losses, plane fit, backward and
+//! optimiser.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -20,21 +20,15 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::Device;
 use clap::Args;
 use monoscale_data::loader::{Batch, EpochIter, FlowMode, Loader, LoaderConfig};
 use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
 use monoscale_learn::device::DeviceSpec;
-use monoscale_learn::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
-use monoscale_learn::losses::{
-    LossTerm, LossTerms, auto_mask, depth_consistency, depth_scaling_loss, edge_aware_smoothness,
-    masked_mean, min_over_sources, photometric_error, pose_consistency, reconstruction_loss,
-    translation_scaling_loss,
-};
 use monoscale_learn::nets::{DepthNet, EgomotionNet, PlaneNet, trainable_param_count};
-use monoscale_learn::scale::fit_ground_plane;
 use monoscale_learn::train::{
-    DataSource, ScaleLosses, TrainBatch, TrainConfig, depth_pose_objective,
+    DataSource, PhaseClock, ScaleLosses, StepPhase, TrainBatch, TrainConfig,
+    depth_pose_objective_timed,
 };
 use monoscale_ops::optim::FusedAdamConfig;
 use serde_json::{Value, json};
@@ -42,11 +36,6 @@ use serde_json::{Value, json};
 /// The epoch the iteration is timed in: the second, where the scale terms count (stage 3's
 /// `scale_start_epoch`).
 const EPOCH: usize = 1;
-
-/// Relative difference allowed between the instrumented pass's loss total and
-/// `depth_pose_objective`'s on the same nets and batch (parallel reductions may round
-/// differently).
-const SAME_TOTAL_TOLERANCE: f32 = 1e-4;
 
 /// Options of `monoscale bench train`.
 #[derive(Debug, Args)]
@@ -278,9 +267,14 @@ impl Laps {
     }
 }
 
-/// Waits until `t` is computed (reads a scalar back).
-fn sync<const D: usize>(t: &Tensor<D>) {
-    let _: f32 = t.clone().detach().sum().into_scalar();
+impl PhaseClock for Laps {
+    fn phase_done(&mut self, phase: StepPhase) {
+        self.lap(match phase {
+            StepPhase::Nets | StepPhase::PlaneNet => Phase::Nets,
+            StepPhase::WarpLosses | StepPhase::ScaleLosses => Phase::WarpLosses,
+            StepPhase::PlaneFit => Phase::PlaneFit,
+        });
+    }
 }
 
 /// What monoscale measured over all rounds.
@@ -315,8 +309,6 @@ struct Step {
     config: TrainConfig,
     device: Device,
     params: ParamCounts,
-    /// Whether the instrumented pass was checked against `depth_pose_objective`.
-    checked: bool,
 }
 
 impl Step {
@@ -344,7 +336,6 @@ impl Step {
             config: config.clone(),
             device: train_device,
             params,
-            checked: false,
         })
     }
 
@@ -389,8 +380,21 @@ impl Step {
     /// The un-instrumented iteration, as the trainer runs it: objective, the loss read back
     /// (the trainer's finiteness check), backward, Adam.
     fn full(&mut self, batch: &TrainBatch) -> anyhow::Result<()> {
+        self.step(batch, None)
+    }
+
+    /// The same iteration with a lap after each phase (the objective's phases, then
+    /// backward and Adam).
+    fn instrumented(&mut self, batch: &TrainBatch) -> anyhow::Result<Split> {
+        let mut laps = Laps::start();
+        self.step(batch, Some(&mut laps))?;
+        Ok(laps.split)
+    }
+
+    /// One iteration; with `laps`, the time of each phase is charged to it.
+    fn step(&mut self, batch: &TrainBatch, mut laps: Option<&mut Laps>) -> anyhow::Result<()> {
         let (depth, ego) = self.nets.take().context("nets lost by a failed step")?;
-        let out = depth_pose_objective(
+        let out = depth_pose_objective_timed(
             &depth,
             &ego,
             Some(&self.plane),
@@ -398,200 +402,28 @@ impl Step {
             &self.config.loss,
             ScaleLosses::PAPER,
             EPOCH,
+            laps.as_deref_mut().map(|l| l as &mut dyn PhaseClock),
         )?;
         let total = out.terms.total;
         check_finite(total.clone().into_scalar())?;
+        let mut lap = |phase| {
+            if let Some(l) = laps.as_deref_mut() {
+                l.lap(phase);
+            }
+        };
+        lap(Phase::WarpLosses); // the total read back
         let mut grads = total.backward();
+        lap(Phase::Backward);
         let depth_grads = GradientsParams::from_module(&mut grads, &depth);
         let ego_grads = GradientsParams::from_module(&mut grads, &ego);
         let (lr_depth, lr_ego) = self.learning_rates();
         let depth = self.depth_optim.step(lr_depth, depth, depth_grads);
         let ego = self.ego_optim.step(lr_ego, ego, ego_grads);
         ego.pose.weight.val().into_data(); // waits for the update
+        lap(Phase::Optimizer);
         self.nets = Some((depth, ego));
         Ok(())
     }
-
-    /// The same iteration with a lap after each phase: the steps of `depth_pose_objective`
-    /// (stage 3, the paper's scale terms) written out with the same library calls in the
-    /// same order. The first call checks its loss total against `depth_pose_objective` on the
-    /// same nets and batch (outside the laps).
-    fn instrumented(&mut self, batch: &TrainBatch) -> anyhow::Result<Split> {
-        let (depth, ego) = self.nets.take().context("nets lost by a failed step")?;
-        let reference = if self.checked {
-            None
-        } else {
-            let out = depth_pose_objective(
-                &depth,
-                &ego,
-                Some(&self.plane),
-                batch,
-                &self.config.loss,
-                ScaleLosses::PAPER,
-                EPOCH,
-            )?;
-            Some(out.terms.total.detach().into_scalar::<f32>())
-        };
-        let mut laps = Laps::start();
-        let b = batch.len;
-        let (Some(flows), Some(inverse_flows)) = (&batch.flows, &batch.inverse_flows) else {
-            bail!("the loader gave a batch without forward and inverse flows");
-        };
-        let [t_in, s0_in, s1_in] = [
-            batch.target_inputs.clone(),
-            batch.source_inputs[0].clone(),
-            batch.source_inputs[1].clone(),
-        ];
-        let out = depth.forward(Tensor::cat(
-            vec![t_in.clone(), s0_in.clone(), s1_in.clone()],
-            0,
-        ))?;
-        let pose = ego.forward(
-            Tensor::cat(
-                vec![t_in.clone(), t_in.clone(), s0_in.clone(), s1_in.clone()],
-                0,
-            ),
-            Tensor::cat(vec![s0_in, s1_in, t_in.clone(), t_in.clone()], 0),
-            Tensor::cat(
-                vec![
-                    flows[0].clone(),
-                    flows[1].clone(),
-                    inverse_flows[0].clone(),
-                    inverse_flows[1].clone(),
-                ],
-                0,
-            ),
-        )?; // [4B, 6]
-        sync(&out.depth_m);
-        sync(&pose);
-        laps.lap(Phase::Nets);
-
-        let depth_of = |i: usize| out.depth_m.clone().narrow(0, i * b, b);
-        let (depth_t, depth_s) = (depth_of(0), [depth_of(1), depth_of(2)]);
-        let transforms = se3_exp(pose);
-        let transform = |i: usize| transforms.clone().narrow(0, i * b, b);
-        let forward = [transform(0), transform(1)];
-        let inverse = [transform(2), transform(3)];
-        let (k, inv_k) = (batch.k.clone(), batch.inv_k.clone());
-        let ssim = self.config.loss.ssim_weight;
-        let reprojections: Vec<Reprojection> = (0..2)
-            .map(|i| {
-                reproject(
-                    depth_t.clone(),
-                    forward[i].clone(),
-                    k.clone(),
-                    inv_k.clone(),
-                )
-            })
-            .collect();
-        let errors: Vec<Tensor<4>> = (0..2)
-            .map(|i| {
-                let warped = sample(batch.sources[i].clone(), &reprojections[i]);
-                photometric_error(batch.targets.clone(), warped, ssim)
-            })
-            .collect();
-        let identity: Vec<Tensor<4>> = (0..2)
-            .map(|i| photometric_error(batch.targets.clone(), batch.sources[i].clone(), ssim))
-            .collect();
-        let valid: Vec<Tensor<4>> = reprojections.iter().map(|r| r.valid.clone()).collect();
-        let (min_error, any_valid) = min_over_sources(errors, valid);
-        let min_identity = Tensor::cat(identity, 1).min_dim(1);
-        let mask = auto_mask(min_error.clone(), min_identity) * any_valid;
-        let reconstruction = reconstruction_loss(min_error, mask);
-        let inverse_reconstruction = mean_of((0..2).map(|i| {
-            let r = reproject(
-                depth_s[i].clone(),
-                inverse[i].clone(),
-                k.clone(),
-                inv_k.clone(),
-            );
-            let warped = sample(batch.targets.clone(), &r);
-            let error = photometric_error(batch.sources[i].clone(), warped, ssim);
-            let identity = photometric_error(batch.sources[i].clone(), batch.targets.clone(), ssim);
-            let keep = auto_mask(error.clone(), identity) * r.valid;
-            masked_mean(error, keep)
-        }));
-        let images = Tensor::cat(
-            vec![
-                batch.targets.clone(),
-                batch.sources[0].clone(),
-                batch.sources[1].clone(),
-            ],
-            0,
-        );
-        let smoothness = edge_aware_smoothness(out.disparity.clone(), images);
-        let depth_consistency_term = mean_of((0..2).map(|i| {
-            let r = &reprojections[i];
-            let sampled = sample(depth_s[i].clone(), r);
-            depth_consistency(r.depth_in_source_m.clone(), sampled, r.valid.clone())
-        }));
-        let pose_consistency_term =
-            mean_of((0..2).map(|i| pose_consistency(forward[i].clone(), inverse[i].clone())));
-        let mut terms = vec![
-            (LossTerm::Reconstruction, reconstruction),
-            (LossTerm::InverseReconstruction, inverse_reconstruction),
-            (LossTerm::Smoothness, smoothness),
-            (LossTerm::DepthConsistency, depth_consistency_term),
-            (LossTerm::PoseConsistency, pose_consistency_term),
-        ];
-        for (_, term) in &terms {
-            sync(term);
-        }
-        laps.lap(Phase::WarpLosses);
-
-        let mask = Tensor::from_inner(self.plane.forward(t_in.inner())?.detach());
-        sync(&mask);
-        laps.lap(Phase::Nets);
-        let ground = fit_ground_plane(
-            mask,
-            depth_t.clone(),
-            inv_k.clone(),
-            &batch.camera_heights_m,
-        );
-        sync(&ground.scale);
-        sync(&ground.height_m);
-        laps.lap(Phase::PlaneFit);
-
-        terms.push((LossTerm::DepthScaling, depth_scaling_loss(depth_t, &ground)));
-        let ts = mean_of(
-            forward
-                .iter()
-                .map(|t| translation_scaling_loss(translation_of(t.clone()), &ground)),
-        );
-        terms.push((LossTerm::TranslationScaling, ts));
-        let total = LossTerms::new(&self.config.loss, EPOCH, terms, &self.device).total;
-        let value: f32 = total.clone().into_scalar();
-        check_finite(value)?;
-        laps.lap(Phase::WarpLosses);
-        if let Some(reference) = reference {
-            if (value - reference).abs() > SAME_TOTAL_TOLERANCE * reference.abs().max(1e-6) {
-                bail!(
-                    "the instrumented pass computes a loss of {value}, depth_pose_objective \
-                     {reference}: the benchmark no longer follows the objective"
-                );
-            }
-            self.checked = true;
-        }
-
-        let mut grads = total.backward();
-        laps.lap(Phase::Backward);
-        let depth_grads = GradientsParams::from_module(&mut grads, &depth);
-        let ego_grads = GradientsParams::from_module(&mut grads, &ego);
-        let (lr_depth, lr_ego) = self.learning_rates();
-        let depth = self.depth_optim.step(lr_depth, depth, depth_grads);
-        let ego = self.ego_optim.step(lr_ego, ego, ego_grads);
-        ego.pose.weight.val().into_data();
-        laps.lap(Phase::Optimizer);
-        self.nets = Some((depth, ego));
-        Ok(laps.split)
-    }
-}
-
-/// The mean of `[1]` tensors, as `depth_pose_objective` averages its two-source terms.
-fn mean_of(terms: impl Iterator<Item = Tensor<1>>) -> Tensor<1> {
-    let terms: Vec<Tensor<1>> = terms.collect();
-    let n = terms.len().max(1) as f32;
-    Tensor::cat(terms, 0).sum().div_scalar(n)
 }
 
 fn check_finite(loss: f32) -> anyhow::Result<()> {

@@ -20,7 +20,10 @@ pub use batch::{TrainBatch, intrinsics_tensors};
 pub use config::{DataConfig, ModelConfig, OptimConfig, PRESETS, ScheduleConfig, TrainConfig};
 pub use error::TrainError;
 pub use metrics::{IterationRow, ValidationRow, read_iteration_rows, read_validation_rows};
-pub use objective::{DepthPoseLosses, ScaleLosses, depth_pose_objective, plane_objective};
+pub use objective::{
+    DepthPoseLosses, PhaseClock, ScaleLosses, StepPhase, depth_pose_objective,
+    depth_pose_objective_timed, plane_objective,
+};
 pub use run_dir::{Progress, RUN_FORMAT, RunDir, RunInfo, load_net};
 pub use source::{DataSource, OpenedSource};
 pub use trainer::{RunSummary, Silent, Stage, TrainObserver, TrainOptions, Trainer};

@@ -85,6 +85,29 @@ pub struct DepthPoseLosses {
     pub plane: Option<GroundPlane>,
 }
 
+/// The phases of a depth-pose step, in the order [`depth_pose_objective_timed`] ends them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepPhase {
+    /// Depth on the three frames and egomotion on the four pairs.
+    Nets,
+    /// SE(3) exponential, reprojection, sampling and the base loss terms.
+    WarpLosses,
+    /// The frozen plane net's mask.
+    PlaneNet,
+    /// The weighted least-squares plane fit.
+    PlaneFit,
+    /// The scale terms and the weighted total.
+    ScaleLosses,
+}
+
+/// Told when each phase of [`depth_pose_objective_timed`] ends. The objective first reads a
+/// value of each of the phase's results back, so on an eagerly executing backend (the CPU)
+/// the time between two calls is that phase's; this costs a few device reads per step.
+pub trait PhaseClock {
+    /// `phase` has just finished.
+    fn phase_done(&mut self, phase: StepPhase);
+}
+
 /// The stage-1/3 objective. `plane` (frozen, on any device; its mask is detached) is needed
 /// when `scale` has a term; it is also used for the logged scale factor when given.
 ///
@@ -100,6 +123,32 @@ pub fn depth_pose_objective(
     scale: ScaleLosses,
     epoch: usize,
 ) -> Result<DepthPoseLosses, TrainError> {
+    depth_pose_objective_timed(depth, egomotion, plane, batch, loss, scale, epoch, None)
+}
+
+/// [`depth_pose_objective`] with a [`PhaseClock`] told the end of each phase (for
+/// `monoscale bench train`'s split of a step).
+#[allow(clippy::too_many_arguments)]
+pub fn depth_pose_objective_timed(
+    depth: &DepthNet,
+    egomotion: &EgomotionNet,
+    plane: Option<&PlaneNet>,
+    batch: &TrainBatch,
+    loss: &LossConfig,
+    scale: ScaleLosses,
+    epoch: usize,
+    mut clock: Option<&mut dyn PhaseClock>,
+) -> Result<DepthPoseLosses, TrainError> {
+    // Without a clock no phase result is reduced or read back.
+    let timing = clock.is_some();
+    let mut phase_done = |phase: StepPhase, results: &[Tensor<1>]| {
+        if let Some(clock) = clock.as_deref_mut() {
+            for r in results {
+                let _: f32 = r.clone().detach().sum().into_scalar();
+            }
+            clock.phase_done(phase);
+        }
+    };
     let b = batch.len;
     let device = batch.targets.device();
     let (flows, inverse_flows) = match (&batch.flows, &batch.inverse_flows) {
@@ -141,6 +190,12 @@ pub fn depth_pose_objective(
             0,
         ),
     )?; // [4B, 6]
+    if timing {
+        phase_done(
+            StepPhase::Nets,
+            &[out.depth_m.clone().sum(), pose.clone().sum()],
+        );
+    }
     let transforms = se3_exp(pose); // [4B, 4, 4]
     let transform = |i: usize| transforms.clone().narrow(0, i * b, b); // [B, 4, 4]
     let forward = [transform(0), transform(1)];
@@ -218,16 +273,28 @@ pub fn depth_pose_objective(
         (LossTerm::DepthConsistency, depth_consistency_term),
         (LossTerm::PoseConsistency, pose_consistency_term),
     ];
+    if timing {
+        let base: Vec<Tensor<1>> = terms.iter().map(|(_, t)| t.clone()).collect();
+        phase_done(StepPhase::WarpLosses, &base);
+    }
 
     let plane_fit = match plane {
         Some(plane_net) => {
             let mask = Tensor::from_inner(plane_net.forward(t_in.inner())?.detach());
-            Some(fit_ground_plane(
+            if timing {
+                phase_done(StepPhase::PlaneNet, &[mask.clone().sum()]);
+            }
+            let ground = fit_ground_plane(
                 mask,
                 depth_t.clone(),
                 inv_k.clone(),
                 &batch.camera_heights_m,
-            ))
+            );
+            phase_done(
+                StepPhase::PlaneFit,
+                &[ground.scale.clone(), ground.height_m.clone()],
+            );
+            Some(ground)
         }
         None if scale.any() => {
             return Err(TrainError::BadValue {
@@ -254,8 +321,10 @@ pub fn depth_pose_objective(
             terms.push((LossTerm::CameraHeight, camera_height_loss(ground)));
         }
     }
+    let terms = LossTerms::new(loss, epoch, terms, &device);
+    phase_done(StepPhase::ScaleLosses, std::slice::from_ref(&terms.total));
     Ok(DepthPoseLosses {
-        terms: LossTerms::new(loss, epoch, terms, &device),
+        terms,
         plane: plane_fit,
     })
 }
