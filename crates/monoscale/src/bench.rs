@@ -10,7 +10,7 @@
 //! compare), and the PyTorch twin's parameter counts must equal monoscale's, or the
 //! comparison is refused.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
@@ -202,36 +202,49 @@ fn time_training(args: &NetsBenchArgs, device: &Device) -> anyhow::Result<f64> {
 
 /// Runs the PyTorch twin; `Err` carries why it was skipped.
 fn run_torch(args: &NetsBenchArgs) -> Result<Value, String> {
-    if args.python == "none" {
+    run_python_twin(
+        &args.python,
+        &args.torch_script,
+        &[
+            ("--threads", args.torch_threads.to_string()),
+            ("--height", args.height.to_string()),
+            ("--width", args.width.to_string()),
+            ("--train-height", args.train_height.to_string()),
+            ("--train-width", args.train_width.to_string()),
+            ("--infer-iters", args.infer_iters.to_string()),
+            ("--train-iters", args.train_iters.to_string()),
+        ],
+    )
+}
+
+/// Runs a Python benchmark twin `script` with `options` and parses the JSON object on its
+/// last line of output; `Err` says why there is no comparison (`--python none`, the
+/// interpreter missing, the script failing: its last line of stderr).
+pub fn run_python_twin(
+    python: &str,
+    script: &Path,
+    options: &[(&str, String)],
+) -> Result<Value, String> {
+    if python == "none" {
         return Err("--python none".into());
     }
-    let output = Command::new(&args.python)
-        .arg(&args.torch_script)
-        .args(["--threads", &args.torch_threads.to_string()])
-        .args([
-            "--height",
-            &args.height.to_string(),
-            "--width",
-            &args.width.to_string(),
-        ])
-        .args(["--train-height", &args.train_height.to_string()])
-        .args(["--train-width", &args.train_width.to_string()])
-        .args(["--infer-iters", &args.infer_iters.to_string()])
-        .args(["--train-iters", &args.train_iters.to_string()])
-        .output()
-        .map_err(|e| format!("{}: {e}", args.python))?;
+    let mut command = Command::new(python);
+    command.arg(script);
+    for (flag, value) in options {
+        command.args([flag, value.as_str()]);
+    }
+    let output = command.output().map_err(|e| format!("{python}: {e}"))?;
     if !output.status.success() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         let last = stderr.lines().last().unwrap_or("").to_string();
-        return Err(format!(
-            "{} {}: {last}",
-            args.python,
-            args.torch_script.display()
-        ));
+        return Err(format!("{python} {}: {last}", script.display()));
     }
     let stdout = String::from_utf8_lossy(&output.stdout);
     let line = stdout.lines().last().unwrap_or("");
-    serde_json::from_str(line).map_err(|e| format!("torch_nets.py printed `{line}`: {e}"))
+    let name = script
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into());
+    serde_json::from_str(line).map_err(|e| format!("{name} printed `{line}`: {e}"))
 }
 
 /// The times of one side (monoscale or the PyTorch twin), seconds.

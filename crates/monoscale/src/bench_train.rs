@@ -14,7 +14,6 @@
 //! optimiser.
 
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -436,31 +435,18 @@ fn check_finite(loss: f32) -> anyhow::Result<()> {
 
 /// Runs the PyTorch twin; `Err` carries why it was skipped.
 fn run_torch(args: &TrainBenchArgs) -> Result<Value, String> {
-    if args.python == "none" {
-        return Err("--python none".into());
-    }
-    let output = Command::new(&args.python)
-        .arg(&args.torch_script)
-        .args(["--threads", &args.torch_threads.to_string()])
-        .args(["--height", &args.height.to_string()])
-        .args(["--width", &args.width.to_string()])
-        .args(["--batch", &args.batch.to_string()])
-        .args(["--width-multiplier", &args.width_multiplier.to_string()])
-        .args(["--iters", &args.iters.to_string()])
-        .output()
-        .map_err(|e| format!("{}: {e}", args.python))?;
-    if !output.status.success() {
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        let last = stderr.lines().last().unwrap_or("").to_string();
-        return Err(format!(
-            "{} {}: {last}",
-            args.python,
-            args.torch_script.display()
-        ));
-    }
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let line = stdout.lines().last().unwrap_or("");
-    serde_json::from_str(line).map_err(|e| format!("torch_train_step.py printed `{line}`: {e}"))
+    crate::bench::run_python_twin(
+        &args.python,
+        &args.torch_script,
+        &[
+            ("--threads", args.torch_threads.to_string()),
+            ("--height", args.height.to_string()),
+            ("--width", args.width.to_string()),
+            ("--batch", args.batch.to_string()),
+            ("--width-multiplier", args.width_multiplier.to_string()),
+            ("--iters", args.iters.to_string()),
+        ],
+    )
 }
 
 /// Refuses the comparison when the twin's nets are not monoscale's.

@@ -727,7 +727,30 @@ fn seeded_initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, 
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     device.seed(options.config.seed);
-    initial_nets(options, device)
+    let nets = initial_nets(options, device)?;
+    // burn initialises parameters lazily, at their first use: draw them all now, under the
+    // lock, or another run's draws could interleave with this run's first forward.
+    if let Some(s) = &nets.depth {
+        materialize(&s.net);
+    }
+    if let Some(s) = &nets.egomotion {
+        materialize(&s.net);
+    }
+    if let Some(s) = &nets.plane {
+        materialize(&s.net);
+    }
+    Ok(nets)
+}
+
+/// Runs every lazy parameter initialiser of `net`.
+fn materialize<N: Module>(net: &N) {
+    struct Touch;
+    impl ModuleVisitor for Touch {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let _ = param.val();
+        }
+    }
+    net.visit(&mut Touch);
 }
 
 /// The nets of a new run: fresh ones for what it trains, the start run's for the rest.
