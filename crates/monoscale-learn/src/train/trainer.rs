@@ -572,30 +572,14 @@ impl Trainer {
         let config = &self.config;
         let progress = self.progress;
         self.run.write_checkpoint(name, latest, |dir| {
-            if let Some(s) = &nets.depth {
-                save_net(
-                    dir,
-                    &config.depth_net(),
-                    &s.net,
-                    s.optim.as_ref().filter(|_| with_optim),
-                )?;
-            }
-            if let Some(s) = &nets.egomotion {
-                save_net(
-                    dir,
-                    &config.egomotion_net(),
-                    &s.net,
-                    s.optim.as_ref().filter(|_| with_optim),
-                )?;
-            }
-            if let Some(s) = &nets.plane {
-                save_net(
-                    dir,
-                    &config.plane_net(),
-                    &s.net,
-                    s.optim.as_ref().filter(|_| with_optim),
-                )?;
-            }
+            save_slot(dir, &config.depth_net(), nets.depth.as_ref(), with_optim)?;
+            save_slot(
+                dir,
+                &config.egomotion_net(),
+                nets.egomotion.as_ref(),
+                with_optim,
+            )?;
+            save_slot(dir, &config.plane_net(), nets.plane.as_ref(), with_optim)?;
             write_progress(dir, &progress)
         })
     }
@@ -852,6 +836,19 @@ fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainEr
                 plane,
             })
         }
+    }
+}
+
+/// Writes a slot's net (and its optimiser state when `with_optim` and it trains) into `dir`.
+fn save_slot<N: Checkpointed>(
+    dir: &Path,
+    config: &N::Config,
+    slot: Option<&Slot<N>>,
+    with_optim: bool,
+) -> Result<(), TrainError> {
+    match slot {
+        Some(s) => save_net(dir, config, &s.net, s.optim.as_ref().filter(|_| with_optim)),
+        None => Ok(()),
     }
 }
 
