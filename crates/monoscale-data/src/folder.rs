@@ -58,10 +58,19 @@ pub fn read_camera_toml(path: &Path) -> Result<CameraToml, DataError> {
 
 /// Opens the images of `dir` (sorted by name) with the camera described in `dir/camera.toml`.
 pub fn open_folder(dir: &Path, options: &SequenceOptions) -> Result<Sequence, DataError> {
-    let toml_path = dir.join(CAMERA_TOML);
-    let cam = read_camera_toml(&toml_path)?;
+    open_folder_with_camera(dir, &dir.join(CAMERA_TOML), options)
+}
+
+/// Opens the images of `dir` (sorted by name) with the camera described in the `camera.toml`
+/// at `toml_path` (for footage whose folder holds only images).
+pub fn open_folder_with_camera(
+    dir: &Path,
+    toml_path: &Path,
+    options: &SequenceOptions,
+) -> Result<Sequence, DataError> {
+    let cam = read_camera_toml(toml_path)?;
     let intrinsics = Intrinsics::new(cam.fx, cam.fy, cam.cx, cam.cy)
-        .map_err(|e| DataError::parse(&toml_path, 0, e.to_string()))?;
+        .map_err(|e| DataError::parse(toml_path, 0, e.to_string()))?;
     let frames = list_images(dir)?
         .into_iter()
         .enumerate()

@@ -14,6 +14,7 @@ pub mod kitti_odometry;
 pub mod kitti_raw;
 pub mod listing;
 pub mod loader;
+pub mod picture;
 pub mod resize;
 pub mod robotcar;
 pub mod sample;

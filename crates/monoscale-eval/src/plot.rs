@@ -8,7 +8,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use monoscale_geom::write_atomic;
+use monoscale_geom::{Pose, write_atomic};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -192,7 +192,7 @@ fn legend<'a, DB: DrawingBackend + 'a>(
 /// Top-down trajectory: camera centres in the x–z plane of the first matched frame.
 struct TrajectoryFigure {
     gt: Vec<(f64, f64)>,
-    est: Vec<(f64, f64)>,
+    estimates: Vec<(String, Vec<(f64, f64)>)>,
 }
 
 impl Figure for TrajectoryFigure {
@@ -206,7 +206,11 @@ impl Figure for TrajectoryFigure {
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let area = titled(root, "Trajectory, top-down (x-z)")?;
         let (aw, ah) = area.dim_in_pixel();
-        let all = || self.gt.iter().chain(&self.est);
+        let all = || {
+            self.gt
+                .iter()
+                .chain(self.estimates.iter().flat_map(|(_, points)| points))
+        };
         let ranges = equal_aspect_ranges(
             padded_range(all().map(|p| p.0)),
             padded_range(all().map(|p| p.1)),
@@ -214,17 +218,26 @@ impl Figure for TrajectoryFigure {
             ah.saturating_sub(X_LABEL_AREA_PX),
         );
         let mut chart = chart(&area, ranges, ("x (m)", "z (m)"))?;
-        labelled_line(
-            &mut chart,
-            &self.gt,
-            BLACK.to_rgba(),
-            2,
-            "ground truth".into(),
-        )?;
-        labelled_line(&mut chart, &self.est, RED.to_rgba(), 2, "estimate".into())?;
-        // The first matched ground-truth frame: the origin after re-basing.
+        if !self.gt.is_empty() {
+            labelled_line(
+                &mut chart,
+                &self.gt,
+                BLACK.to_rgba(),
+                2,
+                "ground truth".into(),
+            )?;
+        }
+        for (i, (label, points)) in self.estimates.iter().enumerate() {
+            let colour = ESTIMATE_COLOURS[i % ESTIMATE_COLOURS.len()].to_rgba();
+            labelled_line(&mut chart, points, colour, 2, label.clone())?;
+        }
+        // The first frame: the origin after re-basing.
+        let start = self
+            .gt
+            .first()
+            .or_else(|| self.estimates.first().and_then(|(_, p)| p.first()));
         chart
-            .draw_series(self.gt.first().map(|&p| Circle::new(p, 6, BLUE.filled())))?
+            .draw_series(start.map(|&p| Circle::new(p, 6, BLUE.filled())))?
             .label("start")
             .legend(|(x, y)| Circle::new((x + 10, y), 5, BLUE.filled()));
         legend(&mut chart, SeriesLabelPosition::UpperLeft)
@@ -299,19 +312,59 @@ impl Figure for ScaleFigure {
     }
 }
 
+/// Line colours of the estimates in a trajectory figure (ground truth is black).
+const ESTIMATE_COLOURS: [RGBColor; 4] = [RED, BLUE, GREEN, MAGENTA];
+
 /// Writes `trajectory.{png,svg}`: matched ground truth and aligned estimate, x–z, equal axes.
 pub fn plot_trajectory(
     matched: &MatchedTrajectories,
     dir: &Path,
 ) -> Result<Vec<PathBuf>, EvalError> {
-    let xz = |p: &monoscale_geom::Pose| (p.translation.vector.x, p.translation.vector.z);
+    plot_trajectories(&[("estimate", matched)], dir, "trajectory")
+}
+
+/// Writes `NAME.{png,svg}`: one trajectory with no ground truth (`T_world_cam` per frame),
+/// top-down x–z, equal axes.
+pub fn plot_path(
+    label: &str,
+    poses: &[Pose],
+    dir: &Path,
+    name: &str,
+) -> Result<Vec<PathBuf>, EvalError> {
     let figure = TrajectoryFigure {
-        gt: (0..matched.est.len())
-            .map(|k| xz(matched.gt_of(k)))
-            .collect(),
-        est: matched.est.iter().map(xz).collect(),
+        gt: Vec::new(),
+        estimates: vec![(
+            label.to_string(),
+            poses
+                .iter()
+                .map(|p| (p.translation.vector.x, p.translation.vector.z))
+                .collect(),
+        )],
     };
-    save(&figure, dir, "trajectory")
+    save(&figure, dir, name)
+}
+
+/// Writes `NAME.{png,svg}`: several estimates of one drive against its ground truth, x–z,
+/// equal axes; each `(label, matched)` is drawn as matched (align it first). The ground truth
+/// is the first estimate's matched frames.
+pub fn plot_trajectories(
+    estimates: &[(&str, &MatchedTrajectories)],
+    dir: &Path,
+    name: &str,
+) -> Result<Vec<PathBuf>, EvalError> {
+    let xz = |p: &monoscale_geom::Pose| (p.translation.vector.x, p.translation.vector.z);
+    let first = estimates
+        .first()
+        .ok_or_else(|| EvalError::Invalid("a trajectory plot needs an estimate".into()))?
+        .1;
+    let figure = TrajectoryFigure {
+        gt: (0..first.est.len()).map(|k| xz(first.gt_of(k))).collect(),
+        estimates: estimates
+            .iter()
+            .map(|(label, m)| (label.to_string(), m.est.iter().map(xz).collect()))
+            .collect(),
+    };
+    save(&figure, dir, name)
 }
 
 /// Writes `segment_errors.{png,svg}` from the per-length breakdown (lengths without segments

@@ -18,6 +18,7 @@ mod calib;
 mod error;
 mod intrinsics;
 mod plane;
+mod rescale;
 mod se3;
 mod trajectory;
 mod umeyama;
@@ -27,6 +28,7 @@ pub use calib::{KittiCalib, parse_kitti_calib, read_kitti_calib};
 pub use error::GeomError;
 pub use intrinsics::Intrinsics;
 pub use plane::{PlaneFit, fit_plane_to_depth, fit_plane_weighted};
+pub use rescale::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 pub use se3::{Pose, se3_exp, se3_log};
 pub use trajectory::{
     Trajectory, parse_kitti_poses, parse_tum_poses, read_kitti_poses, read_tum_poses,

@@ -8,6 +8,7 @@ mod data;
 mod demo;
 mod eval;
 mod eval_run;
+mod infer;
 mod synth;
 mod train;
 
@@ -26,7 +27,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// The main job on the built-in synthetic world: render, recover scale, evaluate.
+    /// The paper's claim on the built-in synthetic world: stage 3 turns the committed unscaled
+    /// model metric, scored with the nets alone.
     Demo(demo::DemoArgs),
     /// Inspect datasets: open one with the reader training would use and report what it found.
     Data(data::DataArgs),
@@ -37,6 +39,8 @@ enum Command {
     Bench(bench::BenchCommand),
     /// Render the built-in synthetic dataset (KITTI odometry layout, exact depth and poses).
     Synth(synth::SynthArgs),
+    /// Metric depth, ground mask, scale factor and trajectory from a run's nets on your footage.
+    Infer(infer::InferArgs),
     /// Train one of the paper's three stages (depth-pose, plane, scaled), or resume a run.
     Train(train::TrainArgs),
 }
@@ -49,6 +53,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(command) => bench::run(command),
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),
+        Command::Infer(args) => infer::run(args),
     }
 }
 

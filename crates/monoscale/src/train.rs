@@ -11,8 +11,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use monoscale_eval::plot::{CurvePanel, plot_curves};
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::train::{
-    IterationRow, RunDir, ScaleLosses, Stage, TrainConfig, TrainObserver, TrainOptions, Trainer,
-    ValidationRow, read_iteration_rows,
+    IterationRow, RunDir, RunSummary, ScaleLosses, Stage, TrainConfig, TrainObserver, TrainOptions,
+    Trainer, ValidationRow, read_iteration_rows,
 };
 
 /// Arguments of `monoscale train`.
@@ -21,7 +21,8 @@ pub struct TrainArgs {
     /// The stage: depth-pose (1), plane (2) or scaled (3).
     #[arg(value_enum)]
     stage: StageArg,
-    /// The data: synthetic:DIR, kitti-odometry:DIR or folder:DIR.
+    /// The data: synthetic:DIR, kitti-odometry:DIR, kitti-raw:DIR, robotcar:RUN,MODELS or
+    /// folder:DIR.
     #[arg(long, required_unless_present = "resume")]
     data: Option<String>,
     /// The run folder to create (it must not hold a run yet).
@@ -48,7 +49,7 @@ pub struct TrainArgs {
     /// The known camera height in metres, overriding the dataset's (retraining in a new place).
     #[arg(long, allow_negative_numbers = true)]
     camera_height: Option<f64>,
-    /// Epochs of this stage, overriding the config.
+    /// Epochs of this stage, overriding the config (with --resume: train the run longer).
     #[arg(long)]
     epochs: Option<usize>,
     /// The device: cpu, cuda:N or wgpu.
@@ -77,13 +78,16 @@ impl From<StageArg> for Stage {
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let device = args.device.parse::<DeviceSpec>()?.autodiff_device()?;
     let mut trainer = match &args.resume {
-        Some(run) => Trainer::resume(run, &device)
-            .with_context(|| format!("resuming the run in {}", run.display()))?,
+        Some(run) => {
+            if let Some(epochs) = args.epochs {
+                RunDir::new(run).set_stage_epochs(epochs)?;
+            }
+            Trainer::resume(run, &device)
+                .with_context(|| format!("resuming the run in {}", run.display()))?
+        }
         None => Trainer::start(options(&args)?, &device)?,
     };
-    let mut progress = Progress::default();
-    let summary = trainer.run(&mut progress)?;
-    progress.finish();
+    let summary = run_with_progress(&mut trainer)?;
     let run = trainer.run_dir();
     println!(
         "{} iterations ({} skipped), best validation loss {}; run in {}",
@@ -116,6 +120,15 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         scale_losses: ScaleLosses::parse(&args.scale_losses)?,
         camera_height_m: args.camera_height,
     })
+}
+
+/// Runs `trainer` to the end of its stage with a progress bar per epoch, redrawing the
+/// training plots after each epoch.
+pub fn run_with_progress(trainer: &mut Trainer) -> anyhow::Result<RunSummary> {
+    let mut progress = Progress::default();
+    let summary = trainer.run(&mut progress);
+    progress.finish();
+    Ok(summary?)
 }
 
 /// A progress bar per epoch, and the plots after each epoch.

@@ -1,114 +1,212 @@
-//! `monoscale demo` end to end on a tiny synthetic world: the scale it recovers from the camera
-//! height must undo the stand-in prediction's unknown scale, and the evaluators must see it.
+//! `monoscale demo` as a newcomer runs it: `--quick` from the committed checkpoints makes the
+//! model more metric with the nets alone at test time, continues an interrupted output folder
+//! and refuses one of another kind; and the committed checkpoints replay the first iterations
+//! of their recorded training runs.
 
-use std::path::Path;
-use std::process::Output;
+use std::path::{Path, PathBuf};
 
 mod common;
-use common::monoscale;
+use common::*;
 
-/// Runs a small demo into `out`, with `extra` arguments after the defaults of this file.
-fn demo(out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "demo",
-        "--out",
-        out.to_str().expect("utf-8 path"),
-        "--frames",
-        "30",
-        "--height",
-        "64",
-        "--width",
-        "192",
-        "--json",
-    ];
-    args.extend_from_slice(extra);
-    monoscale(&args)
+/// The committed unscaled model.
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo")
 }
 
-fn number(v: &serde_json::Value, path: &[&str]) -> f64 {
-    path.iter()
-        .fold(v, |v, key| &v[*key])
+fn number(v: &serde_json::Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, key| &v[key])
         .as_f64()
-        .unwrap_or_else(|| panic!("{path:?} is a number in {v}"))
+        .unwrap_or_else(|| panic!("{path} is a number in the report"))
 }
 
 #[test]
-fn recovered_scale_undoes_the_monocular_scale() {
+fn quick_demo_moves_the_committed_model_toward_metric() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
-    let run = demo(&out, &["--monocular-scale=0.4"]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&run.stdout).expect("one JSON object");
+    let report = json_of(monoscale(&[
+        "demo",
+        "--quick",
+        "--out",
+        path_str(&out),
+        "--json",
+    ]));
 
-    let factor = number(&report, &["scale_factor_mean"]);
-    assert!(
-        (factor - 2.5).abs() < 0.0125,
-        "recovered factor {factor}, expected 2.5 (0.5 %)"
+    let stages: Vec<(&str, &str)> = report["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s["stage"].as_str().unwrap(), s["source"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        stages,
+        [
+            ("depth-pose", "checkpoint"),
+            ("plane", "checkpoint"),
+            ("scaled", "live")
+        ]
     );
-    // Depth known only up to scale 0.4 is 60 % off; rescaled by the recovered factors it is
-    // exact up to the 1/256 m quantisation of the PNGs.
-    let unscaled = number(&report, &["depth_unscaled", "abs_rel"]);
-    let rescaled = number(&report, &["depth_rescaled", "abs_rel"]);
-    assert!((unscaled - 0.6).abs() < 0.01, "unscaled abs_rel {unscaled}");
-    assert!(rescaled < 0.005, "rescaled abs_rel {rescaled}");
-    let unscaled = number(&report, &["odometry_unscaled", "trans_err_pct"]);
-    let rescaled = number(&report, &["odometry_rescaled", "trans_err_pct"]);
-    // A pure scale error c leaves (1 - c) |t_gt| / length per segment, and a KITTI segment
-    // ends at the first frame past its length, so |t_gt| is a little over the length.
+    // Metric means median(exact / predicted) = 1: the live stage 3 must bring it closer.
+    let unscaled = number(&report, "unscaled.depth.gt_over_pred_median");
+    let scaled = number(&report, "scaled.depth.gt_over_pred_median");
     assert!(
-        (60.0..70.0).contains(&unscaled),
-        "unscaled translation error {unscaled} %"
+        scaled.ln().abs() < unscaled.ln().abs(),
+        "exact / predicted depth: unscaled {unscaled}, scaled {scaled}"
     );
-    assert!(rescaled < 0.5, "rescaled translation error {rescaled} %");
-
+    assert!(
+        unscaled > 1.1,
+        "the committed model is unscaled: {unscaled}"
+    );
+    for key in [
+        "scaled.scale_mean",
+        "scaled.scale_std",
+        "unscaled.scale_mean",
+        "unscaled.scale_std",
+        "scaled.depth.abs_rel",
+        "unscaled.depth.abs_rel",
+        "scaled.plane_iou",
+        "scaled.vo.trans_err_pct",
+        "unscaled.vo.trans_err_pct",
+    ] {
+        assert!(number(&report, key).is_finite(), "{key}");
+    }
+    assert_eq!(report["checks"].as_array().unwrap().len(), 6);
     for file in [
-        "report.json",
-        "scale_factors.csv",
-        "est_rescaled.txt",
-        "plots/trajectory.png",
-        "plots/scale_factor.svg",
-        "synthetic/world.toml",
+        "report.md",
+        "figures/frame.png",
+        "figures/trajectories.png",
+        "figures/scale_factor.png",
+        "scaled/plots/scale_factor.png",
+        "trajectory_scaled.txt",
+        "trajectory_unscaled.txt",
     ] {
         assert!(out.join(file).is_file(), "{file} was written");
     }
-
-    // A second run into the same folder refuses without --force and leaves the report alone.
-    let before = std::fs::read(out.join("report.json")).unwrap();
-    let again = demo(&out, &["--monocular-scale=0.4"]);
-    let stderr = String::from_utf8_lossy(&again.stderr);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        !again.status.success() && stderr.starts_with("error:"),
-        "{stderr}"
+        md.contains("figures/frame.png") && md.contains("--quick"),
+        "{md}"
     );
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(std::fs::read(out.join("report.json")).unwrap(), before);
+
+    // Run again: everything is there, so nothing is trained and the numbers are the same.
+    let again = json_of(monoscale(&[
+        "demo",
+        "--quick",
+        "--out",
+        path_str(&out),
+        "--json",
+    ]));
+    assert_eq!(number(&again, "scaled.depth.gt_over_pred_median"), scaled);
+    let err = expect_failure(&["demo", "--out", path_str(&out)]);
+    assert!(err.contains("another kind of demo"), "{err}");
 }
 
 #[test]
-fn a_non_positive_monocular_scale_or_camera_height_is_refused() {
-    for (arg, message) in [
-        (
-            "--monocular-scale=-1",
-            "--monocular-scale must be a positive number, got -1",
-        ),
-        (
-            "--camera-height=0",
-            "--camera-height must be a positive number, got 0",
-        ),
-        (
-            "--camera-height=NaN",
-            "--camera-height must be a positive number, got NaN",
-        ),
+fn missing_committed_models_are_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = expect_failure(&[
+        "demo",
+        "--quick",
+        "--out",
+        path_str(&dir.path().join("demo")),
+        "--models",
+        path_str(&dir.path().join("nowhere")),
+    ]);
+    assert!(
+        err.contains("committed runs") && err.contains("nowhere"),
+        "{err}"
+    );
+}
+
+/// `(loss, terms)` of the first `n` training rows of a metrics file.
+fn first_rows(metrics: &Path, n: usize) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(metrics)
+        .unwrap_or_else(|e| panic!("{}: {e}", metrics.display()))
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|r| r["kind"] == "train")
+        .take(n)
+        .collect()
+}
+
+/// The committed run's config, cut to `iterations` of one epoch with one validation batch.
+fn replay_config(run: &Path, out: &Path, epochs_key: &str, iterations: usize) -> PathBuf {
+    let text = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    let mut lines: Vec<String> = Vec::new();
+    for line in text.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        lines.push(match key {
+            k if k == epochs_key => format!("{k} = 1"),
+            "max_iterations_per_epoch" => format!("{key} = {iterations}"),
+            "validation_batches" => format!("{key} = 1"),
+            _ => line.to_string(),
+        });
+    }
+    let path = out.join(format!("{epochs_key}.toml"));
+    std::fs::write(&path, lines.join("\n")).unwrap();
+    path
+}
+
+#[test]
+fn committed_models_replay_their_recorded_first_iterations() {
+    const ITERATIONS: usize = 3;
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("world");
+    // The world the committed runs were trained on (docs/training.md, "The demo's models").
+    success_of(monoscale(&[
+        "synth",
+        "--out",
+        path_str(&world),
+        "--height",
+        "96",
+        "--width",
+        "320",
+        "--frames",
+        "300",
+    ]));
+    let data = format!("synthetic:{}", path_str(&world));
+    let committed = models();
+    for (stage, epochs_key, init) in [
+        ("depth-pose", "depth_pose_epochs", None),
+        ("plane", "plane_epochs", Some(committed.join("depth-pose"))),
     ] {
-        let dir = tempfile::tempdir().unwrap();
-        let run = demo(&dir.path().join("demo"), &[arg]);
-        let stderr = String::from_utf8_lossy(&run.stderr);
-        assert!(!run.status.success(), "{arg} succeeded");
-        assert!(stderr.contains(message), "{arg}: {stderr}");
-        assert!(!dir.path().join("demo").exists(), "{arg}: nothing written");
+        let run = committed.join(stage);
+        let config = replay_config(&run, dir.path(), epochs_key, ITERATIONS);
+        let out = dir.path().join(stage);
+        let mut args = vec![
+            "train",
+            stage,
+            "--data",
+            &data,
+            "--out",
+            path_str(&out),
+            "--config",
+            path_str(&config),
+        ];
+        if let Some(init) = &init {
+            args.extend(["--init", path_str(init)]);
+        }
+        success_of(monoscale(&args));
+        let recorded = first_rows(&run.join("metrics.jsonl"), ITERATIONS);
+        let replayed = first_rows(&out.join("metrics.jsonl"), ITERATIONS);
+        assert_eq!(replayed.len(), ITERATIONS);
+        for (r, p) in recorded.iter().zip(&replayed) {
+            let terms = r["terms"].as_object().unwrap();
+            assert!(!terms.is_empty());
+            let named = terms.iter().map(|(k, v)| (k.as_str(), v));
+            for (name, want) in named.chain([("loss", &r["loss"])]) {
+                let got = if name == "loss" {
+                    &p["loss"]
+                } else {
+                    &p["terms"][name]
+                };
+                let (want, got) = (want.as_f64().unwrap(), got.as_f64().unwrap());
+                assert!(
+                    (got - want).abs() <= 1e-3 * want.abs(),
+                    "{stage} iteration {}: {name} replayed {got}, recorded {want}",
+                    r["iteration"]
+                );
+            }
+        }
     }
 }

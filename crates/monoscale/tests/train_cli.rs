@@ -134,6 +134,35 @@ fn a_run_killed_mid_epoch_resumes_onto_the_same_loss_curve() {
             "iteration {i}: {x} uninterrupted, {y} resumed"
         );
     }
+
+    // A finished run trains longer with --resume --epochs; it cannot be cut below what it did.
+    let err = expect_failure(&[
+        "train",
+        "depth-pose",
+        "--resume",
+        path_str(&a),
+        "--epochs",
+        "0",
+    ]);
+    assert!(
+        err.contains("--epochs 0") && err.contains("finished 1 epochs"),
+        "{err}"
+    );
+    success_of(monoscale(&[
+        "train",
+        "depth-pose",
+        "--resume",
+        path_str(&a),
+        "--epochs",
+        "2",
+    ]));
+    let longer = curve(&a);
+    assert_eq!(longer.len(), 28, "a second epoch of 14 iterations");
+    assert_eq!(
+        longer[..14],
+        reference[..],
+        "the first epoch is kept as it was"
+    );
 }
 
 #[test]

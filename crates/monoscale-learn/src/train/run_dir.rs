@@ -159,6 +159,28 @@ impl RunDir {
         Ok((info, config))
     }
 
+    /// Sets the epochs of the run's stage in its `config.toml`, to train a run longer than it
+    /// was started for (the schedule depends on the epoch only, so this equals a run started
+    /// with that many); fewer epochs than its newest checkpoint has finished is an error.
+    pub fn set_stage_epochs(&self, epochs: usize) -> Result<(), TrainError> {
+        let (info, mut config) = self.open()?;
+        let done = match self.latest_checkpoint()? {
+            Some(dir) => read_progress(&dir)?.epoch,
+            None => 0,
+        };
+        if epochs == 0 || epochs < done {
+            return Err(TrainError::BadRun {
+                path: self.root.clone(),
+                message: format!(
+                    "--epochs {epochs}: the run has finished {done} epochs; give at least \
+                     that many (and at least 1)"
+                ),
+            });
+        }
+        info.stage.set_epochs(&mut config, epochs);
+        write_text(&self.config_path(), &config.to_toml())
+    }
+
     /// The newest checkpoint folder, if any.
     pub fn latest_checkpoint(&self) -> Result<Option<PathBuf>, TrainError> {
         let pointer = self.checkpoints_dir().join("latest");

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use monoscale_data::folder::open_folder;
 use monoscale_data::kitti_odometry::{OdometrySplit, open_kitti_odometry_many};
+use monoscale_data::kitti_raw::open_kitti_raw_split;
 use monoscale_data::resize::Resolution;
+use monoscale_data::robotcar::RobotCarSource;
 use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
 use monoscale_data::synth::{DatasetManifest, open_synthetic};
 
@@ -21,6 +23,17 @@ pub enum DataSource {
     /// A folder of images with `camera.toml`: one sequence, all of it for training (no
     /// validation split; the best checkpoint is then the last).
     Folder(PathBuf),
+    /// KITTI raw with the Eigen–Zhou split of monodepth2: `DIR/splits/eigen_zhou/train_files.txt`
+    /// and `val_files.txt` name the frames (`DATE/DRIVE FRAME l|r`).
+    KittiRaw(PathBuf),
+    /// One Oxford RobotCar run's centre stereo camera, undistorted with the SDK camera models
+    /// in the second folder; all of it for training (no validation split).
+    RobotCar {
+        /// The run folder (`stereo/centre`, `gps/ins.csv`).
+        run: PathBuf,
+        /// The SDK's `models/` folder.
+        models: PathBuf,
+    },
 }
 
 /// The opened splits.
@@ -33,12 +46,13 @@ pub struct OpenedSource {
 }
 
 impl DataSource {
-    /// Parses `synthetic:DIR`, `kitti-odometry:DIR` or `folder:DIR`.
+    /// Parses `synthetic:DIR`, `kitti-odometry:DIR`, `kitti-raw:DIR`, `robotcar:RUN,MODELS`
+    /// or `folder:DIR`.
     pub fn parse(text: &str) -> Result<Self, TrainError> {
         let bad = || TrainError::BadValue {
             what: "--data",
             value: text.to_string(),
-            expected: "synthetic:DIR, kitti-odometry:DIR or folder:DIR",
+            expected: "synthetic:DIR, kitti-odometry:DIR, kitti-raw:DIR, robotcar:RUN,MODELS or folder:DIR",
         };
         let (kind, path) = text.split_once(':').ok_or_else(bad)?;
         let path = PathBuf::from(path);
@@ -46,6 +60,14 @@ impl DataSource {
             "synthetic" => Ok(Self::Synthetic(path)),
             "kitti-odometry" => Ok(Self::KittiOdometry(path)),
             "folder" => Ok(Self::Folder(path)),
+            "kitti-raw" => Ok(Self::KittiRaw(path)),
+            "robotcar" => {
+                let (run, models) = text[kind.len() + 1..].split_once(',').ok_or_else(bad)?;
+                Ok(Self::RobotCar {
+                    run: run.into(),
+                    models: models.into(),
+                })
+            }
             _ => Err(bad()),
         }
     }
@@ -106,6 +128,17 @@ impl DataSource {
                 train: vec![open_folder(dir, &options)?],
                 validation: vec![],
             }),
+            Self::KittiRaw(root) => {
+                let split = root.join("splits").join("eigen_zhou");
+                Ok(OpenedSource {
+                    train: open_kitti_raw_split(root, &split.join("train_files.txt"), &options)?,
+                    validation: open_kitti_raw_split(root, &split.join("val_files.txt"), &options)?,
+                })
+            }
+            Self::RobotCar { run, models } => Ok(OpenedSource {
+                train: vec![RobotCarSource::stereo_centre(run, models).open(&options)?],
+                validation: vec![],
+            }),
         }
     }
 }
@@ -127,9 +160,33 @@ mod tests {
             DataSource::parse("synthetic:/tmp/w").unwrap(),
             DataSource::Synthetic("/tmp/w".into())
         );
-        for bad in ["/tmp/w", "kitti:/x"] {
+        assert_eq!(
+            DataSource::parse("kitti-raw:/data/raw").unwrap(),
+            DataSource::KittiRaw("/data/raw".into())
+        );
+        assert_eq!(
+            DataSource::parse("robotcar:/rc/2014-05-19,/sdk/models").unwrap(),
+            DataSource::RobotCar {
+                run: "/rc/2014-05-19".into(),
+                models: "/sdk/models".into()
+            }
+        );
+        for bad in ["/tmp/w", "kitti:/x", "robotcar:/rc/run-without-models"] {
             let err = DataSource::parse(bad).unwrap_err().to_string();
             assert!(err.contains(bad) && err.contains("synthetic:DIR"), "{err}");
         }
+    }
+
+    #[test]
+    fn kitti_raw_without_its_split_files_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = DataSource::KittiRaw(dir.path().to_path_buf())
+            .open(64, 128, None, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("eigen_zhou") && err.contains("train_files.txt"),
+            "{err}"
+        );
     }
 }

@@ -1,7 +1,9 @@
 //! `monoscale eval run`: a training run's nets alone on a sequence of the synthetic world,
 //! scored against its exact ground truth: depth with no scaling, with the camera-height scale
 //! factor and with median scaling; the plane mask's IoU with the exact road; the scale factor's
-//! mean and spread.
+//! mean and spread; the egomotion net's odometry with and without scale alignment.
+
+mod motion;
 
 use std::path::{Path, PathBuf};
 
@@ -10,12 +12,17 @@ use clap::Args;
 use monoscale_data::depth::read_depth_png;
 use monoscale_data::image_buf::ImageF32;
 use monoscale_data::resize::Resolution;
-use monoscale_data::sample::{FrameCheck, SequenceOptions};
+use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
 use monoscale_data::synth::{DatasetManifest, open_synthetic};
-use monoscale_eval::{DepthMap, DepthOptions, DepthReport, DepthScaling, evaluate_depth_maps};
+use monoscale_eval::{
+    DepthMap, DepthOptions, DepthReport, DepthScaling, ScaleFactorRow, evaluate_depth_maps,
+};
+use monoscale_geom::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 use serde::Serialize;
+
+pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M};
 
 /// Frames per forward pass.
 const BATCH: usize = 8;
@@ -55,6 +62,12 @@ pub struct RunEvaluation {
     pub depth_none: DepthReport,
     /// Depth times each frame's camera-height scale factor (runs with a plane net).
     pub depth_camera_height: Option<DepthReport>,
+    /// Depth rescaled by DNet's test-time rule (level normals below the camera, median
+    /// height), over the frames where it found ground: the baseline for an unscaled model.
+    pub depth_dnet: Option<DepthReport>,
+    /// Depth rescaled by a RANSAC road plane over the lower-centre region, over the frames
+    /// where it found one.
+    pub depth_ransac: Option<DepthReport>,
     /// Depth median-scaled per frame (the up-to-scale quality).
     pub depth_median: DepthReport,
     /// Mean over frames of `median(exact) / median(predicted)`: 1 for metric depth.
@@ -67,6 +80,11 @@ pub struct RunEvaluation {
     pub scale_mean: Option<f64>,
     /// Standard deviation of the per-frame scale factors.
     pub scale_std: Option<f64>,
+    /// The scale factor of every frame whose plane fit found a plane.
+    #[serde(skip)]
+    pub frame_scales: Vec<ScaleFactorRow>,
+    /// The egomotion net's odometry over the scored frames (runs with an egomotion net).
+    pub odometry: Option<MotionEvaluation>,
 }
 
 /// Runs `monoscale eval run` and prints its JSON.
@@ -87,7 +105,131 @@ pub fn evaluate_run(
     device: &burn::tensor::Device,
 ) -> anyhow::Result<RunEvaluation> {
     let model = RunModel::load(run, device)?;
+    evaluate_model(&model, run, data, sequence, max_frames)
+}
+
+/// Scores `model` (labelled `run` in the result) like [`evaluate_run`].
+pub fn evaluate_model(
+    model: &RunModel,
+    run: &Path,
+    data: &Path,
+    sequence: Option<u32>,
+    max_frames: usize,
+) -> anyhow::Result<RunEvaluation> {
     let (h, w) = model.size();
+    let (number, seq) = open_sequence(data, (h, w), sequence)?;
+    let count = match max_frames {
+        0 => seq.frames.len(),
+        n => n.min(seq.frames.len()),
+    };
+    let ground_dir = data.join("ground").join(format!("{number:02}"));
+    let (mut pairs, mut factors) = (Vec::with_capacity(count), Vec::new());
+    let (mut dnet, mut ransac) = (Vec::with_capacity(count), Vec::with_capacity(count));
+    let mut frame_scales = Vec::new();
+    let (mut intersection, mut union) = (0usize, 0usize);
+    for start in (0..count).step_by(BATCH) {
+        let positions: Vec<usize> = (start..(start + BATCH).min(count)).collect();
+        let images: Vec<ImageF32> = positions
+            .iter()
+            .map(|&p| Ok(ImageF32::from_rgb8(&seq.load_frame(p)?)))
+            .collect::<anyhow::Result<_>>()?;
+        let refs: Vec<&ImageF32> = images.iter().collect();
+        let predictions = model.predict(&refs, &seq.intrinsics, seq.camera_height_m)?;
+        for (&p, prediction) in positions.iter().zip(predictions) {
+            let frame = &seq.frames[p];
+            let depth_path = frame
+                .depth_path
+                .as_ref()
+                .with_context(|| format!("frame {}: no exact depth in the dataset", frame.index))?;
+            let exact = read_depth_png(depth_path)?;
+            let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
+            let known = seq.camera_height_m;
+            dnet.push(
+                dnet_camera_height(
+                    &prediction.depth_m,
+                    w,
+                    &seq.intrinsics,
+                    &DnetParams::default(),
+                )
+                .ok()
+                .map(|h| known / h),
+            );
+            ransac.push(
+                ransac_camera_height(
+                    &prediction.depth_m,
+                    w,
+                    &seq.intrinsics,
+                    &RansacParams::default(),
+                )
+                .ok()
+                .map(|fit| known / fit.height_m),
+            );
+            pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
+            if let Some(s) = prediction.scale_factor {
+                factors.push(s);
+                frame_scales.push(ScaleFactorRow {
+                    sequence: format!("{number:02}"),
+                    frame: frame.index,
+                    scale_factor: s,
+                });
+            }
+            if let Some(mask) = &prediction.plane_mask {
+                let ground = ground_mask(&ground_dir.join(format!("{:06}.png", frame.index)))?;
+                for (m, g) in mask.iter().zip(&ground) {
+                    let (m, g) = (*m > MASK_THRESHOLD, *g);
+                    intersection += usize::from(m && g);
+                    union += usize::from(m || g);
+                }
+            }
+        }
+    }
+    let depth_options = |scaling| DepthOptions {
+        scaling,
+        garg_crop: false,
+        ..DepthOptions::default()
+    };
+    let depth_none = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::None))?;
+    let depth_median = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::Median))?;
+    // Camera-height scaling needs a factor for every frame.
+    let depth_camera_height = if !factors.is_empty() && factors.len() == pairs.len() {
+        Some(evaluate_depth_maps(
+            &pairs,
+            &depth_options(DepthScaling::Given(factors.clone())),
+        )?)
+    } else {
+        None
+    };
+    let depth_dnet = rescaled_depth(&pairs, &dnet)?;
+    let depth_ransac = rescaled_depth(&pairs, &ransac)?;
+    let (scale_mean, scale_std) = mean_std(&factors);
+    let gt_poses = data.join("poses").join(format!("{number:02}.txt"));
+    let odometry = motion::evaluate_motion(model, &seq, count, &gt_poses)?;
+    Ok(RunEvaluation {
+        run: run.to_path_buf(),
+        sequence: number,
+        frames: pairs.len(),
+        gt_over_pred_median: depth_median.scale_factor_mean,
+        scale_valid_frames: factors.len(),
+        depth_none,
+        depth_camera_height,
+        depth_dnet,
+        depth_ransac,
+        depth_median,
+        plane_iou: (union > 0).then(|| intersection as f64 / union as f64),
+        scale_mean,
+        scale_std,
+        frame_scales,
+        odometry,
+    })
+}
+
+/// Opens `sequence` (default: the first test sequence) of the synthetic dataset at `data`,
+/// checking that it was rendered at the nets' `(height, width)`; returns its number too.
+pub fn open_sequence(
+    data: &Path,
+    (h, w): (usize, usize),
+    sequence: Option<u32>,
+) -> anyhow::Result<(u32, Sequence)> {
     let manifest_path = data.join("world.toml");
     let manifest = DatasetManifest::read(&manifest_path)?;
     if (
@@ -122,77 +264,36 @@ pub fn evaluate_run(
         camera_height_m: None,
     };
     let seq = open_synthetic(data, number, 2, &options)?;
-    let count = match max_frames {
-        0 => seq.frames.len(),
-        n => n.min(seq.frames.len()),
-    };
-    let ground_dir = data.join("ground").join(format!("{number:02}"));
-    let (mut pairs, mut factors) = (Vec::with_capacity(count), Vec::new());
-    let (mut intersection, mut union) = (0usize, 0usize);
-    for start in (0..count).step_by(BATCH) {
-        let positions: Vec<usize> = (start..(start + BATCH).min(count)).collect();
-        let images: Vec<ImageF32> = positions
-            .iter()
-            .map(|&p| Ok(ImageF32::from_rgb8(&seq.load_frame(p)?)))
-            .collect::<anyhow::Result<_>>()?;
-        let refs: Vec<&ImageF32> = images.iter().collect();
-        let predictions = model.predict(&refs, &seq.intrinsics, seq.camera_height_m)?;
-        for (&p, prediction) in positions.iter().zip(predictions) {
-            let frame = &seq.frames[p];
-            let depth_path = frame
-                .depth_path
-                .as_ref()
-                .with_context(|| format!("frame {}: no exact depth in the dataset", frame.index))?;
-            let exact = read_depth_png(depth_path)?;
-            let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
-            pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
-            if let Some(s) = prediction.scale_factor {
-                factors.push(s);
-            }
-            if let Some(mask) = &prediction.plane_mask {
-                let ground = ground_mask(&ground_dir.join(format!("{:06}.png", frame.index)))?;
-                for (m, g) in mask.iter().zip(&ground) {
-                    let (m, g) = (*m > MASK_THRESHOLD, *g);
-                    intersection += usize::from(m && g);
-                    union += usize::from(m || g);
-                }
-            }
-        }
+    Ok((number, seq))
+}
+
+/// Depth scores with each frame's factor, over the frames that have one (`None` when none
+/// has).
+fn rescaled_depth(
+    pairs: &[(DepthMap, DepthMap)],
+    factors: &[Option<f64>],
+) -> anyhow::Result<Option<DepthReport>> {
+    let (kept, kept_factors): (Vec<(DepthMap, DepthMap)>, Vec<f64>) = pairs
+        .iter()
+        .zip(factors)
+        .filter_map(|(pair, f)| {
+            f.filter(|f| f.is_finite() && *f > 0.0)
+                .map(|f| (pair.clone(), f))
+        })
+        .unzip();
+    if kept.is_empty() {
+        return Ok(None);
     }
-    let depth_options = |scaling| DepthOptions {
-        scaling,
+    let options = DepthOptions {
+        scaling: DepthScaling::Given(kept_factors),
         garg_crop: false,
         ..DepthOptions::default()
     };
-    let depth_none = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::None))?;
-    let depth_median = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::Median))?;
-    // Camera-height scaling needs a factor for every frame.
-    let depth_camera_height = if !factors.is_empty() && factors.len() == pairs.len() {
-        Some(evaluate_depth_maps(
-            &pairs,
-            &depth_options(DepthScaling::Given(factors.clone())),
-        )?)
-    } else {
-        None
-    };
-    let (scale_mean, scale_std) = mean_std(&factors);
-    Ok(RunEvaluation {
-        run: run.to_path_buf(),
-        sequence: number,
-        frames: pairs.len(),
-        gt_over_pred_median: depth_median.scale_factor_mean,
-        scale_valid_frames: factors.len(),
-        depth_none,
-        depth_camera_height,
-        depth_median,
-        plane_iou: (union > 0).then(|| intersection as f64 / union as f64),
-        scale_mean,
-        scale_std,
-    })
+    Ok(Some(evaluate_depth_maps(&kept, &options)?))
 }
 
 /// The exact road mask of one frame (255 = road).
-fn ground_mask(path: &Path) -> anyhow::Result<Vec<bool>> {
+pub fn ground_mask(path: &Path) -> anyhow::Result<Vec<bool>> {
     let image = image::open(path)
         .with_context(|| format!("reading the road mask {}", path.display()))?
         .to_luma8();

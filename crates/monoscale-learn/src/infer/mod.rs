@@ -1,18 +1,29 @@
 //! Inference with the nets of a training run alone: metric depth per frame, the ground mask,
 //! the plane-fit scale factor, and the egomotion between consecutive frames
-//! (docs/architecture.md, "Inference").
+//! (docs/architecture.md, "Inference"); and how far each frame's factor can be trusted.
+
+mod confidence;
+
+pub use confidence::{
+    MAX_RELATIVE_RESIDUAL, MAX_TILT_DEG, MIN_GROUND_FRACTION, ScaleConfidence, scale_confidence,
+};
 
 use std::path::Path;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use monoscale_data::image_buf::ImageF32;
-use monoscale_geom::Intrinsics;
+use monoscale_data::loader::load_pair;
+use monoscale_data::sample::{PairIndex, Sequence};
+use monoscale_geom::nalgebra::Vector6;
+use monoscale_geom::{Intrinsics, Pose, se3_exp};
 
 use crate::checkpoint::checkpoint_paths;
-use crate::geometry::se3_exp;
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::fit_ground_plane;
 use crate::train::{RunDir, RunInfo, TrainConfig, TrainError, intrinsics_tensors};
+
+/// Frame pairs per egomotion forward pass when composing a trajectory.
+const MOTION_BATCH: usize = 8;
 
 /// The nets of a run, in eval mode on a plain (non-autodiff) device.
 pub struct RunModel {
@@ -74,6 +85,39 @@ impl RunModel {
         })
     }
 
+    /// Takes the plane net of the run at `root` (a `plane` or `scaled` run of the same image
+    /// size) in place of this run's own: an unscaled stage-1 model gets its scale factor from
+    /// the stage-2 plane net trained on it.
+    pub fn with_plane_of(mut self, root: &Path) -> Result<Self, TrainError> {
+        let run = RunDir::new(root);
+        let (_, config) = run.open()?;
+        if (config.model.height, config.model.width) != self.size() {
+            return Err(TrainError::BadRun {
+                path: root.to_path_buf(),
+                message: format!(
+                    "its nets take {}x{} images, this model's {}x{}",
+                    config.model.width,
+                    config.model.height,
+                    self.config.model.width,
+                    self.config.model.height
+                ),
+            });
+        }
+        let dir = run.weights_dir()?;
+        if !checkpoint_paths::<PlaneNet>(&dir).1.is_file() {
+            return Err(TrainError::BadRun {
+                path: root.to_path_buf(),
+                message: "has no plane net".into(),
+            });
+        }
+        self.plane = Some(crate::train::load_net::<PlaneNet>(
+            &dir,
+            &config.plane_net(),
+            &self.device,
+        )?);
+        Ok(self)
+    }
+
     /// The image size the nets take, `(height, width)`.
     pub fn size(&self) -> (usize, usize) {
         (self.config.model.height, self.config.model.width)
@@ -104,17 +148,17 @@ impl RunModel {
                     &vec![camera_height_m as f32; b],
                 );
                 let valid = fit.valid_flags();
-                let scale: Vec<f32> = to_vec(fit.scale.reshape([b, 1, 1, 1]));
+                let scale: Vec<f32> = to_vec(fit.scale.reshape([b, 1, 1, 1]))?;
                 let scale = scale
                     .into_iter()
                     .zip(valid)
                     .map(|(s, ok)| ok.then_some(f64::from(s)))
                     .collect();
-                (Some(to_vec(mask)), scale)
+                (Some(to_vec(mask)?), scale)
             }
             None => (None, vec![None; b]),
         };
-        let depth = to_vec(depth);
+        let depth = to_vec(depth)?;
         let n = h * w;
         Ok((0..b)
             .map(|i| FramePrediction {
@@ -125,35 +169,104 @@ impl RunModel {
             .collect())
     }
 
-    /// `T_source_target` (4x4, row-major) for each `(target, source, flow target->source)`;
-    /// `None` when the run has no egomotion net.
+    /// `T_source_target` for each `(target, source, flow target -> source)`, through the SE(3)
+    /// exponential of the egomotion net's pose vector; `None` when the run has no egomotion
+    /// net.
     pub fn predict_motion(
         &self,
         targets: &[&ImageF32],
         sources: &[&ImageF32],
         flows: &[(&[f32], &[f32])],
-    ) -> Result<Option<Vec<[f64; 16]>>, TrainError> {
+    ) -> Result<Option<Vec<Pose>>, TrainError> {
         let Some(egomotion) = &self.egomotion else {
             return Ok(None);
         };
         let (h, w) = self.size();
         let b = targets.len();
+        if sources.len() != b || flows.len() != b {
+            return Err(TrainError::BadValue {
+                what: "motion inputs",
+                value: format!(
+                    "{b} targets, {} sources, {} flows",
+                    sources.len(),
+                    flows.len()
+                ),
+                expected: "one source and one flow per target",
+            });
+        }
+        if b == 0 {
+            return Ok(Some(Vec::new()));
+        }
         let t = stack_images(targets, h, w, &self.device)?;
         let s = stack_images(sources, h, w, &self.device)?;
         let mut flow = Vec::with_capacity(b * 2 * h * w);
         for (u, v) in flows {
+            if u.len() != h * w || v.len() != h * w {
+                return Err(TrainError::BadValue {
+                    what: "flow size",
+                    value: format!("{} and {} values", u.len(), v.len()),
+                    expected: "one (u, v) per pixel at the run's training size",
+                });
+            }
             flow.extend_from_slice(u);
             flow.extend_from_slice(v);
         }
         let flow = Tensor::<4>::from_data(TensorData::new(flow, [b, 2, h, w]), &self.device);
-        let pose = egomotion.forward(t, s, flow)?;
-        let matrices: Vec<f32> = se3_exp(pose).into_data().try_into_vec().unwrap_or_default();
+        let vectors = read_values(egomotion.forward(t, s, flow)?.into_data())?;
         Ok(Some(
-            matrices
-                .chunks_exact(16)
-                .map(|m| std::array::from_fn(|i| f64::from(m[i])))
+            vectors
+                .chunks_exact(6)
+                .map(|xi| se3_exp(&Vector6::from_iterator(xi.iter().map(|&x| f64::from(x)))))
                 .collect(),
         ))
+    }
+}
+
+impl RunModel {
+    /// `T_first_cam` of the frames at `positions` of `seq` (ascending; the first is the
+    /// origin), composed from the egomotion net's motion between each frame and the next,
+    /// with their Farneback flow at the run's settings; `None` without an egomotion net.
+    pub fn compose_trajectory(
+        &self,
+        seq: &Sequence,
+        positions: &[usize],
+    ) -> Result<Option<Vec<Pose>>, TrainError> {
+        if self.egomotion.is_none() {
+            return Ok(None);
+        }
+        let pairs: Vec<PairIndex> = positions
+            .windows(2)
+            .map(|w| PairIndex {
+                first: w[0],
+                second: w[1],
+            })
+            .collect();
+        let mut poses = Vec::with_capacity(positions.len());
+        let mut t_first_cam = Pose::identity();
+        if !positions.is_empty() {
+            poses.push(t_first_cam);
+        }
+        for chunk in pairs.chunks(MOTION_BATCH) {
+            let samples = chunk
+                .iter()
+                .map(|&pair| load_pair(seq, pair, Some(&self.config.data.flow)))
+                .collect::<Result<Vec<_>, _>>()?;
+            let firsts: Vec<&ImageF32> = samples.iter().map(|s| &s.first).collect();
+            let seconds: Vec<&ImageF32> = samples.iter().map(|s| &s.second).collect();
+            let flows: Vec<(&[f32], &[f32])> = samples
+                .iter()
+                .filter_map(|s| s.flow.as_ref().map(|f| (f.u.as_slice(), f.v.as_slice())))
+                .collect();
+            // Target = the earlier frame, source = the later: the net gives T_second_first.
+            let motions = self
+                .predict_motion(&firsts, &seconds, &flows)?
+                .unwrap_or_default();
+            for t_second_first in motions {
+                t_first_cam *= t_second_first.inverse();
+                poses.push(t_first_cam);
+            }
+        }
+        Ok(Some(poses))
     }
 }
 
@@ -181,6 +294,17 @@ fn stack_images(
     ))
 }
 
-fn to_vec(t: Tensor<4>) -> Vec<f32> {
-    t.into_data().try_into_vec().unwrap_or_default()
+fn to_vec(t: Tensor<4>) -> Result<Vec<f32>, TrainError> {
+    read_values(t.into_data())
+}
+
+/// A tensor's values as `f32`; a tensor of another element type is an error, never an empty
+/// or garbage result.
+fn read_values(data: TensorData) -> Result<Vec<f32>, TrainError> {
+    data.try_into_vec::<f32>()
+        .map_err(|e| TrainError::BadValue {
+            what: "net output",
+            value: format!("{e:?}"),
+            expected: "f32 values",
+        })
 }

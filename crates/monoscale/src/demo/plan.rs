@@ -1,0 +1,162 @@
+//! How big the demo is: the world, the iterations of each live stage and the frames scored,
+//! for the full demo and for `--quick`; and the record in the output folder that keeps a
+//! quick and a full demo from mixing their files.
+
+use std::path::Path;
+
+use anyhow::bail;
+use monoscale_geom::write_atomic;
+use monoscale_learn::train::{Stage, TrainConfig};
+
+/// The training preset of every stage the demo trains (and of the committed checkpoints).
+pub const PRESET: &str = "demo";
+/// The world's image size, `(height, width)`: the `demo` preset's.
+pub const SIZE: (u32, u32) = (96, 320);
+/// Sequences of the world: four to train on, one to validate on, one held out for the test.
+pub const SEQUENCES: usize = 6;
+/// The world's seed (the committed checkpoints were trained on the world of this seed).
+pub const WORLD_SEED: u64 = 0;
+/// The name of the record that says what kind of demo an output folder holds.
+const PLAN_FILE: &str = "demo.toml";
+
+/// The sizes of one demo.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DemoPlan {
+    /// `--quick`.
+    pub quick: bool,
+    /// `--from-scratch`.
+    pub from_scratch: bool,
+    /// Frames per sequence (10 Hz).
+    pub frames: usize,
+    /// Frames of the test sequence scored (0: all).
+    pub eval_frames: usize,
+    /// Stage-3 epochs, and iterations per epoch.
+    pub scaled: (usize, usize),
+    /// Caps on the iterations per epoch of stages 1 and 2 trained here (0: whole epochs) and
+    /// their epochs (`None`: the preset's).
+    pub unscaled_cap: (usize, Option<usize>),
+    /// Validation batches per epoch.
+    pub validation_batches: usize,
+}
+
+impl DemoPlan {
+    /// The full demo, or the `--quick` one; `from_scratch` trains stages 1 and 2 too.
+    pub fn new(quick: bool, from_scratch: bool) -> Self {
+        if quick {
+            Self {
+                quick,
+                from_scratch,
+                frames: 40,
+                eval_frames: 0,
+                scaled: (2, 20),
+                unscaled_cap: (6, Some(1)),
+                validation_batches: 2,
+            }
+        } else {
+            Self {
+                quick,
+                from_scratch,
+                frames: 300,
+                eval_frames: 0,
+                scaled: (2, 150),
+                unscaled_cap: (0, None),
+                validation_batches: 25,
+            }
+        }
+    }
+
+    /// The config a stage trained by the demo uses: the preset, sized by this plan.
+    pub fn config(&self, stage: Stage) -> anyhow::Result<TrainConfig> {
+        let mut config = TrainConfig::preset(PRESET)?;
+        config.schedule.validation_batches = self.validation_batches;
+        match stage {
+            Stage::Scaled => {
+                config.schedule.scaled_epochs = self.scaled.0;
+                config.schedule.max_iterations_per_epoch = self.scaled.1;
+            }
+            Stage::DepthPose | Stage::Plane => {
+                config.schedule.max_iterations_per_epoch = self.unscaled_cap.0;
+                if let Some(epochs) = self.unscaled_cap.1 {
+                    stage.set_epochs(&mut config, epochs);
+                }
+            }
+        }
+        Ok(config)
+    }
+
+    /// Makes `out` this demo's folder: a new or empty folder gets the plan's record; a folder
+    /// with the same record is continued; anything else is an error that names what is there.
+    pub fn claim_output(&self, out: &Path) -> anyhow::Result<()> {
+        let record = out.join(PLAN_FILE);
+        let text = self.record();
+        if record.is_file() {
+            let found = std::fs::read_to_string(&record)?;
+            if found != text {
+                bail!(
+                    "{} holds another kind of demo ({}): give another --out or remove the folder",
+                    out.display(),
+                    found
+                        .lines()
+                        .filter(|l| !l.starts_with('#'))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+            return Ok(());
+        }
+        if out.is_dir() && std::fs::read_dir(out)?.next().is_some() {
+            bail!(
+                "{} is not empty and holds no demo ({} is missing): give another --out",
+                out.display(),
+                PLAN_FILE
+            );
+        }
+        std::fs::create_dir_all(out)?;
+        write_atomic(&record, text.as_bytes())?;
+        Ok(())
+    }
+
+    fn record(&self) -> String {
+        format!(
+            "# what kind of demo this folder holds (monoscale demo continues only the same kind)\n\
+             quick = {}\nfrom_scratch = {}\n",
+            self.quick, self.from_scratch
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_output_folder_holds_one_kind_of_demo() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("demo");
+        DemoPlan::new(true, false).claim_output(&out).unwrap();
+        DemoPlan::new(true, false).claim_output(&out).unwrap();
+        let err = DemoPlan::new(false, false).claim_output(&out).unwrap_err();
+        assert!(err.to_string().contains("another kind of demo"), "{err}");
+        std::fs::write(dir.path().join("other.txt"), "x").unwrap();
+        let err = DemoPlan::new(false, false)
+            .claim_output(dir.path())
+            .unwrap_err();
+        assert!(err.to_string().contains("not empty"), "{err}");
+    }
+
+    #[test]
+    fn stage_three_is_sized_by_the_plan() {
+        let plan = DemoPlan::new(false, false);
+        let c = plan.config(Stage::Scaled).unwrap();
+        assert_eq!(
+            (
+                c.schedule.scaled_epochs,
+                c.schedule.max_iterations_per_epoch
+            ),
+            (2, 150)
+        );
+        let c = plan.config(Stage::DepthPose).unwrap();
+        assert_eq!(c.schedule.max_iterations_per_epoch, 0);
+        assert_eq!(c.schedule.depth_pose_epochs, 6);
+    }
+}

@@ -1,0 +1,116 @@
+//! What `monoscale infer --input` can read: one image, a folder of images, or a KITTI-layout
+//! sequence folder, each resized to the run's image size with its intrinsics scaled to match.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use image::RgbImage;
+use monoscale_data::folder::{CAMERA_TOML, open_folder_with_camera, read_camera_toml};
+use monoscale_data::kitti_odometry::open_kitti_odometry;
+use monoscale_data::resize::{Resolution, resize_rgb8, resized_intrinsics};
+use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
+use monoscale_geom::Intrinsics;
+
+/// Frames to run the nets on.
+pub enum Input {
+    /// Consecutive frames: depth per frame and a trajectory.
+    Sequence(Sequence),
+    /// One image: depth, mask and scale factor only.
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// The image at the run's size.
+        rgb: RgbImage,
+        /// Intrinsics at the run's size.
+        intrinsics: Intrinsics,
+        /// The known camera height, metres.
+        camera_height_m: f64,
+    },
+}
+
+/// Opens `path` for nets taking `(height, width)` images. The camera comes from `camera`
+/// (a `camera.toml`), else from the folder's own `camera.toml` or KITTI `calib.txt`;
+/// `camera_height_m` overrides the height it gives.
+pub fn open_input(
+    path: &Path,
+    camera: Option<&Path>,
+    camera_height_m: Option<f64>,
+    (height, width): (usize, usize),
+) -> anyhow::Result<Input> {
+    let resolution = Resolution {
+        width: width as u32,
+        height: height as u32,
+    };
+    let options = SequenceOptions {
+        resolution,
+        skip_bad_frames: true,
+        check: FrameCheck::Header,
+        camera_height_m,
+    };
+    if path.is_file() {
+        let camera = camera.with_context(|| {
+            format!(
+                "{}: one image needs --camera camera.toml (fx fy cx cy at its size, \
+                 camera_height_m, frame_rate_hz)",
+                path.display()
+            )
+        })?;
+        let cam = read_camera_toml(camera)?;
+        let native = image::open(path)
+            .with_context(|| format!("reading the image {}", path.display()))?
+            .to_rgb8();
+        let k = Intrinsics::new(cam.fx, cam.fy, cam.cx, cam.cy)
+            .with_context(|| format!("the intrinsics in {}", camera.display()))?;
+        let intrinsics = resized_intrinsics(&k, native.dimensions(), resolution)?;
+        let height_m = camera_height_m.unwrap_or(cam.camera_height_m);
+        check_height(height_m)?;
+        return Ok(Input::Image {
+            path: path.to_path_buf(),
+            rgb: resize_rgb8(&native, resolution),
+            intrinsics,
+            camera_height_m: height_m,
+        });
+    }
+    if !path.is_dir() {
+        bail!("{}: no such image or folder", path.display());
+    }
+    if let Some(height_m) = camera_height_m {
+        check_height(height_m)?;
+    }
+    let seq = if let Some(camera) = camera {
+        open_folder_with_camera(path, camera, &options)?
+    } else if path.join(CAMERA_TOML).is_file() {
+        open_folder_with_camera(path, &path.join(CAMERA_TOML), &options)?
+    } else if path.join("calib.txt").is_file() && path.join("image_2").is_dir() {
+        let number: u32 = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.parse().ok())
+            .with_context(|| {
+                format!(
+                    "{}: a KITTI sequence folder is named by its number (sequences/NN)",
+                    path.display()
+                )
+            })?;
+        let root = path
+            .parent()
+            .and_then(Path::parent)
+            .context("a KITTI sequence folder sits in ROOT/sequences/")?;
+        open_kitti_odometry(root, number, 2, &options)?
+    } else {
+        bail!(
+            "{}: expected an image, a folder of images with {CAMERA_TOML} (or --camera), or a \
+             KITTI sequence folder (calib.txt and image_2/)",
+            path.display()
+        );
+    };
+    Ok(Input::Sequence(seq))
+}
+
+fn check_height(height_m: f64) -> anyhow::Result<()> {
+    if height_m.is_finite() && height_m > 0.0 {
+        Ok(())
+    } else {
+        bail!("--camera-height = {height_m}: the camera height must be a positive number of metres")
+    }
+}

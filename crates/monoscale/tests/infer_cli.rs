@@ -1,0 +1,198 @@
+//! `monoscale infer` on footage laid out as a user has it: a KITTI sequence folder, a folder
+//! of images with camera.toml (one frame corrupt), one image; outputs and errors.
+
+use std::path::{Path, PathBuf};
+
+mod common;
+use common::*;
+
+/// The committed scaled-ready model: the stage-2 run (depth + plane) has no egomotion, so the
+/// tests use the stage-1 run with its egomotion net for trajectories and the stage-2 run for
+/// masks.
+fn model(stage: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/demo")
+        .join(stage)
+}
+
+/// A 12-frame synthetic sequence at the committed model's size.
+fn world(dir: &Path) -> PathBuf {
+    let world = dir.join("world");
+    success_of(monoscale(&[
+        "synth",
+        "--out",
+        path_str(&world),
+        "--sequences",
+        "1",
+        "--frames",
+        "12",
+        "--height",
+        "96",
+        "--width",
+        "320",
+    ]));
+    world
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = world(dir.path());
+    let sequence = world.join("sequences/00");
+    let out = dir.path().join("out");
+    success_of(monoscale(&[
+        "infer",
+        "--run",
+        path_str(&model("depth-pose")),
+        "--input",
+        path_str(&sequence),
+        "--out",
+        path_str(&out),
+        "--ply",
+    ]));
+    let s = summary(&out);
+    assert_eq!(s["frames_written"], 12);
+    assert_eq!(s["trajectory_frames"], 12);
+    for file in [
+        "depth/000011.png",
+        "depth_colour/000000.png",
+        "ply/000005.ply",
+        "trajectory.png",
+    ] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    let kitti = std::fs::read_to_string(out.join("trajectory_kitti.txt")).unwrap();
+    assert_eq!(kitti.lines().count(), 12);
+    let tum = std::fs::read_to_string(out.join("trajectory_tum.txt")).unwrap();
+    assert_eq!(tum.lines().count(), 12);
+    // The car drives forward (+z) at 5-15 m/s: the stage-1 model's motion points forward too,
+    // at whatever scale it has.
+    let last: Vec<f64> = kitti
+        .lines()
+        .last()
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(last[last.len() - 1] > 0.0, "{last:?}");
+    // Depth PNGs are metres x 256 and match the range of the model.
+    let depth = monoscale_data::depth::read_depth_png(&out.join("depth/000003.png")).unwrap();
+    assert!(depth.depth_m.iter().all(|&d| (1.7..=80.1).contains(&d)));
+
+    // The plane net's run: masks and a scale row with its confidence per frame; running again
+    // into an infer output replaces it, a foreign non-empty folder is refused.
+    let out2 = dir.path().join("out2");
+    for _ in 0..2 {
+        success_of(monoscale(&[
+            "infer",
+            "--run",
+            path_str(&model("plane")),
+            "--input",
+            path_str(&sequence),
+            "--out",
+            path_str(&out2),
+        ]));
+    }
+    assert!(out2.join("mask/000000.png").is_file());
+    let csv = std::fs::read_to_string(out2.join("scale.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "frame,file,scale_factor,ground_fraction,relative_residual,tilt_deg,trusted"
+    );
+    assert_eq!(lines.count(), 12);
+    assert_eq!(
+        summary(&out2)["trajectory_frames"],
+        0,
+        "no egomotion net in a plane run"
+    );
+    let err = expect_failure(&[
+        "infer",
+        "--run",
+        path_str(&model("plane")),
+        "--input",
+        path_str(&sequence),
+        "--out",
+        path_str(&world),
+    ]);
+    assert!(err.contains("not empty"), "{err}");
+}
+
+#[test]
+fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = world(dir.path());
+    let images = dir.path().join("footage");
+    std::fs::create_dir_all(&images).unwrap();
+    for i in 0..5 {
+        let name = format!("{i:06}.png");
+        std::fs::copy(
+            world.join("sequences/00/image_2").join(&name),
+            images.join(&name),
+        )
+        .unwrap();
+    }
+    std::fs::write(images.join("000002.png"), b"not a png").unwrap();
+    let camera = "fx = 185.6\nfy = 184.32\ncx = 160.0\ncy = 48.0\ncamera_height_m = 1.7\nframe_rate_hz = 10.0\n";
+    std::fs::write(images.join("camera.toml"), camera).unwrap();
+    let out = dir.path().join("out");
+    success_of(monoscale(&[
+        "infer",
+        "--run",
+        path_str(&model("depth-pose")),
+        "--input",
+        path_str(&images),
+        "--out",
+        path_str(&out),
+    ]));
+    let s = summary(&out);
+    assert_eq!(s["frames_written"], 4);
+    let skipped = s["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1);
+    assert!(skipped[0]["file"].as_str().unwrap().ends_with("000002.png"));
+    assert!(!out.join("depth/000002.png").exists());
+    assert_eq!(
+        s["gaps"],
+        serde_json::json!([[1, 3]]),
+        "the motion over the gap is flagged"
+    );
+
+    let one = images.join("000004.png");
+    let err = expect_failure(&[
+        "infer",
+        "--run",
+        path_str(&model("plane")),
+        "--input",
+        path_str(&one),
+        "--out",
+        path_str(&dir.path().join("one")),
+    ]);
+    assert!(err.contains("--camera"), "{err}");
+    success_of(monoscale(&[
+        "infer",
+        "--run",
+        path_str(&model("plane")),
+        "--input",
+        path_str(&one),
+        "--out",
+        path_str(&dir.path().join("one")),
+        "--camera",
+        path_str(&images.join("camera.toml")),
+        "--npy",
+    ]));
+    assert!(dir.path().join("one/npy/000004.npy").is_file());
+    let err = expect_failure(&[
+        "infer",
+        "--run",
+        path_str(&dir.path().join("no-run")),
+        "--input",
+        path_str(&one),
+        "--out",
+        path_str(&dir.path().join("x")),
+    ]);
+    assert!(err.contains("no-run"), "{err}");
+}
