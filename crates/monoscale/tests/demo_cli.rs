@@ -97,6 +97,12 @@ fn quick_demo_moves_the_committed_model_toward_metric() {
         "--json",
     ]));
     assert_eq!(number(&again, "scaled.depth.gt_over_pred_median"), scaled);
+    let scaled_stage = |r: &serde_json::Value| r["stages"][2].clone();
+    assert_eq!(
+        scaled_stage(&again)["iterations"],
+        scaled_stage(&report)["iterations"]
+    );
+    assert!(number(&scaled_stage(&again), "seconds") < number(&scaled_stage(&report), "seconds"));
     let err = expect_failure(&["demo", "--out", path_str(&out)]);
     assert!(err.contains("another kind of demo"), "{err}");
 }
@@ -189,6 +195,11 @@ fn committed_models_replay_their_recorded_first_iterations() {
         success_of(monoscale(&args));
         let recorded = first_rows(&run.join("metrics.jsonl"), ITERATIONS);
         let replayed = first_rows(&out.join("metrics.jsonl"), ITERATIONS);
+        assert_eq!(
+            recorded.len(),
+            ITERATIONS,
+            "{stage}: the committed metrics are too short"
+        );
         assert_eq!(replayed.len(), ITERATIONS);
         for (r, p) in recorded.iter().zip(&replayed) {
             let terms = r["terms"].as_object().unwrap();

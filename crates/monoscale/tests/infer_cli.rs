@@ -86,7 +86,7 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
     // The plane net's run: masks and a scale row with its confidence per frame; running again
     // into an infer output replaces it, a foreign non-empty folder is refused.
     let out2 = dir.path().join("out2");
-    for _ in 0..2 {
+    for round in 0..2 {
         success_of(monoscale(&[
             "infer",
             "--run",
@@ -96,7 +96,14 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
             "--out",
             path_str(&out2),
         ]));
+        if round == 0 {
+            std::fs::write(out2.join("depth/stale.png"), b"from an earlier input").unwrap();
+        }
     }
+    assert!(
+        !out2.join("depth/stale.png").exists(),
+        "an earlier output is replaced, not mixed"
+    );
     assert!(out2.join("mask/000000.png").is_file());
     let csv = std::fs::read_to_string(out2.join("scale.csv")).unwrap();
     let mut lines = csv.lines();
@@ -104,7 +111,16 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
         lines.next().unwrap(),
         "frame,file,scale_factor,ground_fraction,relative_residual,tilt_deg,trusted"
     );
-    assert_eq!(lines.count(), 12);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 12);
+    assert!(
+        rows.iter()
+            .all(|r| r[2].parse::<f64>().is_ok() && r[3].parse::<f64>().is_ok())
+    );
+    assert!(
+        rows.iter().any(|r| r[6] == "true"),
+        "the road of the synthetic world is trusted"
+    );
     assert_eq!(
         summary(&out2)["trajectory_frames"],
         0,
@@ -160,6 +176,7 @@ fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
         serde_json::json!([[1, 3]]),
         "the motion over the gap is flagged"
     );
+    assert_eq!(s["trajectory_frames"], 4);
 
     let one = images.join("000004.png");
     let err = expect_failure(&[

@@ -2,7 +2,7 @@
 //! much ground the plane net sees, how flat the ground it sees is, and whether that plane is
 //! where a road would be (under the camera, about level).
 
-use monoscale_geom::nalgebra::{Point3, Vector3};
+use monoscale_geom::nalgebra::{Point2, Vector3};
 use monoscale_geom::{Intrinsics, fit_plane_weighted};
 use serde::Serialize;
 
@@ -18,7 +18,9 @@ pub const MAX_TILT_DEG: f64 = 15.0;
 pub struct ScaleConfidence {
     /// Mean mask value over the image: the share of it taken for ground.
     pub ground_fraction: f64,
-    /// RMS of `n̂ · p − h` over the masked points (weights `M³`, as in the fit), divided by `h`.
+    /// RMS of `n̂ · p − h` over the masked points, divided by `h`, for a full-resolution f64
+    /// fit with the training fit's weights `M³` (the training fit subsamples by 4, so its
+    /// height differs from [`Self::fitted_height_m`] by the subsampling).
     pub relative_residual: f64,
     /// Angle between the fitted normal and the camera's `+y` (down) axis, degrees.
     pub tilt_deg: f64,
@@ -46,13 +48,8 @@ pub fn scale_confidence(
         if !(d.is_finite() && d > 0.0 && m.is_finite()) {
             continue;
         }
-        let (u, v) = ((i % width) as f64, (i / width) as f64);
-        let d = f64::from(d);
-        points.push(Point3::new(
-            (u - intrinsics.cx) / intrinsics.fx * d,
-            (v - intrinsics.cy) / intrinsics.fy * d,
-            d,
-        ));
+        let pixel = Point2::new((i % width) as f64, (i / width) as f64);
+        points.push(intrinsics.backproject(&pixel, f64::from(d)));
         weights.push(f64::from(m.clamp(0.0, 1.0)).powi(3));
     }
     let fit = fit_plane_weighted(&points, &weights).ok()?;
@@ -70,6 +67,7 @@ pub fn scale_confidence(
     let tilt_deg = cos.acos().to_degrees();
     let ground_fraction = mask
         .iter()
+        .filter(|m| m.is_finite())
         .map(|&m| f64::from(m.clamp(0.0, 1.0)))
         .sum::<f64>()
         / mask.len() as f64;

@@ -55,9 +55,15 @@ impl RunModel {
         let run = RunDir::new(root);
         let (info, config) = run.open()?;
         let dir = run.weights_dir()?;
+        if dir != run.best_dir() {
+            log::warn!(
+                "{}: no best nets yet (no epoch finished); using the newest checkpoint {}",
+                root.display(),
+                dir.display()
+            );
+        }
         let depth = crate::train::load_net::<DepthNet>(&dir, &config.depth_net(), device)?;
-        let has = |name: &str| dir.join(format!("{name}.bpk")).is_file();
-        let egomotion = if has("egomotion") {
+        let egomotion = if checkpoint_paths::<EgomotionNet>(&dir).1.is_file() {
             Some(crate::train::load_net::<EgomotionNet>(
                 &dir,
                 &config.egomotion_net(),
@@ -253,10 +259,20 @@ impl RunModel {
                 .collect::<Result<Vec<_>, _>>()?;
             let firsts: Vec<&ImageF32> = samples.iter().map(|s| &s.first).collect();
             let seconds: Vec<&ImageF32> = samples.iter().map(|s| &s.second).collect();
-            let flows: Vec<(&[f32], &[f32])> = samples
+            let flows = chunk
                 .iter()
-                .filter_map(|s| s.flow.as_ref().map(|f| (f.u.as_slice(), f.v.as_slice())))
-                .collect();
+                .zip(&samples)
+                .map(|(pair, s)| {
+                    s.flow
+                        .as_ref()
+                        .map(|f| (f.u.as_slice(), f.v.as_slice()))
+                        .ok_or_else(|| TrainError::BadValue {
+                            what: "frame pair",
+                            value: format!("positions {} and {}", pair.first, pair.second),
+                            expected: "a pair loaded with its flow",
+                        })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
             // Target = the earlier frame, source = the later: the net gives T_second_first.
             let motions = self
                 .predict_motion(&firsts, &seconds, &flows)?

@@ -15,7 +15,7 @@ use super::UnscaledRuns;
 use super::plan::DemoPlan;
 use super::report::Check;
 use super::stages::train_scaled;
-use crate::eval_run::{RunEvaluation, evaluate_model};
+use crate::eval_run::{ALL_FRAMES, RunEvaluation, evaluate_model};
 
 /// The `--scale-losses` values of the ablation, in the order of the table. The first is the
 /// paper's (the demo's scaled model).
@@ -76,7 +76,7 @@ pub fn run(
             train_device,
         )?;
         let model = RunModel::load(&run, device)?;
-        let e = evaluate_model(&model, &run, world, None, plan.eval_frames)
+        let e = evaluate_model(&model, &run, world, None, ALL_FRAMES)
             .with_context(|| format!("scoring the ablation run {}", run.display()))?;
         rows.push(AblationRow::new(choice, &e));
     }
@@ -115,6 +115,40 @@ pub fn ordering_check(rows: &[AblationRow]) -> Check {
         claim: "ablation: |s − 1| smallest with DS+TS, then DS only and TS only, largest with none"
             .into(),
         measured: format!("DS+TS {both:.3}, DS {ds:.3}, TS {ts:.3}, none {none:.3}"),
-        pass: Some(both <= ds.min(ts) && ds.max(ts) <= none),
+        pass: [both, ds, ts, none]
+            .iter()
+            .all(|o| o.is_finite())
+            .then(|| both <= ds.min(ts) && ds.max(ts) <= none),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(name: &str, scale: Option<f64>) -> AblationRow {
+        AblationRow {
+            scale_losses: name.into(),
+            scale_mean: scale,
+            scale_std: scale.map(|_| 0.01),
+            abs_rel: 0.2,
+            gt_over_pred_median: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_ordering_check_follows_table_two_and_needs_every_factor() {
+        let rows = |none| {
+            vec![
+                row("ds,ts", Some(1.01)),
+                row("ds", Some(1.2)),
+                row("ts", Some(0.7)),
+                row("cam", Some(1.5)),
+                row("none", none),
+            ]
+        };
+        assert_eq!(ordering_check(&rows(Some(3.0))).pass, Some(true));
+        assert_eq!(ordering_check(&rows(Some(1.1))).pass, Some(false));
+        assert_eq!(ordering_check(&rows(None)).pass, None);
     }
 }

@@ -23,7 +23,7 @@ use monoscale_geom::write_kitti_poses;
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 
-use crate::eval_run::evaluate_model;
+use crate::eval_run::{ALL_FRAMES, evaluate_model};
 use plan::DemoPlan;
 use report::{DemoReport, ModelReport};
 
@@ -63,19 +63,21 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let plan = DemoPlan::new(args.quick, args.from_scratch);
     let spec = args.device.parse::<DeviceSpec>()?;
     let (device, train_device) = (spec.device()?, spec.autodiff_device()?);
-    plan.claim_output(&args.out)?;
-
-    let world = stages::render_world(&plan, &args.out)?;
-    let (unscaled_runs, mut records) = if args.from_scratch {
-        stages::train_unscaled(&plan, &args.out, &world, &train_device)?
-    } else {
+    let models = (!args.from_scratch).then(|| {
         let dir = args
             .models
             .clone()
             .unwrap_or_else(stages::default_models_dir);
-        stages::committed_unscaled(&dir)?
+        dir.canonicalize().unwrap_or(dir)
+    });
+    let out = plan.claim_output(&args.out, models.as_deref())?;
+
+    let world = stages::render_world(&plan, &out)?;
+    let (unscaled_runs, mut records) = match &models {
+        None => stages::train_unscaled(&plan, &out, &world, &train_device)?,
+        Some(dir) => stages::committed_unscaled(dir)?,
     };
-    let scaled_run = args.out.join("scaled");
+    let scaled_run = out.join("scaled");
     records.push(stages::train_scaled(
         &plan,
         &scaled_run,
@@ -94,19 +96,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         &unscaled_runs.depth_pose,
         &world,
         None,
-        plan.eval_frames,
+        ALL_FRAMES,
     )
     .context("scoring the unscaled model")?;
-    let scaled = evaluate_model(&scaled_model, &scaled_run, &world, None, plan.eval_frames)
+    let scaled = evaluate_model(&scaled_model, &scaled_run, &world, None, ALL_FRAMES)
         .context("scoring the scaled model")?;
     for (name, evaluation) in [("unscaled", &unscaled), ("scaled", &scaled)] {
         if let Some(odometry) = &evaluation.odometry {
-            let path = args.out.join(format!("trajectory_{name}.txt"));
+            let path = out.join(format!("trajectory_{name}.txt"));
             write_kitti_poses(&path, &odometry.trajectory)?;
         }
     }
     let figures = pictures::draw(
-        &args.out,
+        &out,
         &world,
         (&unscaled_model, &unscaled),
         (&scaled_model, &scaled),
@@ -115,7 +117,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let ablation = if args.ablation {
         Some(ablation::run(
             &plan,
-            &args.out,
+            &out,
             &world,
             &unscaled_runs,
             (&scaled_run, &scaled),
@@ -133,11 +135,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         figures,
         started.elapsed().as_secs_f64(),
     );
-    report.write(&args.out)?;
+    report.write(&out)?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        report.print_summary(&args.out);
+        report.print_summary(&out);
     }
     Ok(())
 }

@@ -41,11 +41,10 @@ pub fn draw(
 ) -> anyhow::Result<Figures> {
     let dir = out.join("figures");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let frame_index = scaled.frames / 2;
-    draw_frame(
+    let frame_index = draw_frame(
         &dir.join("frame.png"),
         world,
-        frame_index,
+        scaled.frames / 2,
         unscaled_model,
         scaled_model,
     )?;
@@ -98,22 +97,23 @@ pub fn draw(
     })
 }
 
-/// Test frame `index`: the image, its exact depth, both models' depth (one colour map, so a
-/// depth too small shows too bright) and the scaled model's plane mask, stacked.
+/// The test frame at `position`: the image, its exact depth, both models' depth (one colour
+/// map, so a depth too small shows too bright) and the scaled model's plane mask, stacked;
+/// returns the frame's index.
 fn draw_frame(
     path: &Path,
     world: &Path,
-    index: usize,
+    position: usize,
     unscaled_model: &RunModel,
     scaled_model: &RunModel,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<usize> {
     let (h, w) = scaled_model.size();
     let (_, seq) = open_sequence(world, (h, w), None)?;
     let frame = seq
         .frames
-        .get(index)
-        .with_context(|| format!("the test sequence has no frame {index}"))?;
-    let rgb = seq.load_frame(index)?;
+        .get(position)
+        .with_context(|| format!("the test sequence has no frame at position {position}"))?;
+    let rgb = seq.load_frame(position)?;
     let image = ImageF32::from_rgb8(&rgb);
     let predict = |model: &RunModel| -> anyhow::Result<_> {
         model
@@ -138,5 +138,5 @@ fn draw_frame(
         mask_overlay(&rgb, &mask)?,
     ];
     write_png(path, &stack_vertically(&panels)?)?;
-    Ok(())
+    Ok(frame.index)
 }

@@ -2,9 +2,9 @@
 //! for the full demo and for `--quick`; and the record in the output folder that keeps a
 //! quick and a full demo from mixing their files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::bail;
+use anyhow::{Context as _, bail};
 use monoscale_geom::write_atomic;
 use monoscale_learn::train::{Stage, TrainConfig};
 
@@ -28,8 +28,6 @@ pub struct DemoPlan {
     pub from_scratch: bool,
     /// Frames per sequence (10 Hz).
     pub frames: usize,
-    /// Frames of the test sequence scored (0: all).
-    pub eval_frames: usize,
     /// Stage-3 epochs, and iterations per epoch.
     pub scaled: (usize, usize),
     /// Caps on the iterations per epoch of stages 1 and 2 trained here (0: whole epochs) and
@@ -47,7 +45,6 @@ impl DemoPlan {
                 quick,
                 from_scratch,
                 frames: 40,
-                eval_frames: 0,
                 scaled: (2, 20),
                 unscaled_cap: (6, Some(1)),
                 validation_batches: 2,
@@ -57,7 +54,6 @@ impl DemoPlan {
                 quick,
                 from_scratch,
                 frames: 300,
-                eval_frames: 0,
                 scaled: (2, 150),
                 unscaled_cap: (0, None),
                 validation_batches: 25,
@@ -84,45 +80,64 @@ impl DemoPlan {
         Ok(config)
     }
 
-    /// Makes `out` this demo's folder: a new or empty folder gets the plan's record; a folder
-    /// with the same record is continued; anything else is an error that names what is there.
-    pub fn claim_output(&self, out: &Path) -> anyhow::Result<()> {
+    /// Makes `out` this demo's folder, for a demo starting from the committed runs in
+    /// `models` (`None`: trained here): a new or empty folder gets the plan's record; a
+    /// folder with the same record is continued; anything else is an error that names what is
+    /// there. Returns the folder as an absolute path, so that the run folders it will hold
+    /// name their data and start runs independently of the working directory.
+    pub fn claim_output(&self, out: &Path, models: Option<&Path>) -> anyhow::Result<PathBuf> {
         let record = out.join(PLAN_FILE);
-        let text = self.record();
+        let text = self.record(models);
+        let settings = |t: &str| -> Vec<String> {
+            t.lines()
+                .filter(|l| !l.starts_with('#'))
+                .map(str::to_string)
+                .collect()
+        };
         if record.is_file() {
-            let found = std::fs::read_to_string(&record)?;
-            if found != text {
+            let found = std::fs::read_to_string(&record)
+                .with_context(|| format!("reading {}", record.display()))?;
+            if settings(&found) != settings(&text) {
                 bail!(
                     "{} holds another kind of demo ({}): give another --out or remove the folder",
                     out.display(),
-                    found
-                        .lines()
-                        .filter(|l| !l.starts_with('#'))
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    settings(&found).join(", ")
                 );
             }
-            return Ok(());
+            return absolute(out);
         }
-        if out.is_dir() && std::fs::read_dir(out)?.next().is_some() {
+        let listing = std::fs::read_dir(out);
+        if out.is_dir()
+            && listing
+                .with_context(|| format!("reading {}", out.display()))?
+                .next()
+                .is_some()
+        {
             bail!(
                 "{} is not empty and holds no demo ({} is missing): give another --out",
                 out.display(),
                 PLAN_FILE
             );
         }
-        std::fs::create_dir_all(out)?;
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         write_atomic(&record, text.as_bytes())?;
-        Ok(())
+        absolute(out)
     }
 
-    fn record(&self) -> String {
+    fn record(&self, models: Option<&Path>) -> String {
         format!(
             "# what kind of demo this folder holds (monoscale demo continues only the same kind)\n\
-             quick = {}\nfrom_scratch = {}\n",
-            self.quick, self.from_scratch
+             quick = {}\nfrom_scratch = {}\nmodels = {:?}\n",
+            self.quick,
+            self.from_scratch,
+            models.map_or_else(|| "trained here".into(), |m| m.display().to_string())
         )
     }
+}
+
+fn absolute(dir: &Path) -> anyhow::Result<PathBuf> {
+    dir.canonicalize()
+        .with_context(|| format!("resolving {}", dir.display()))
 }
 
 #[cfg(test)]
@@ -133,13 +148,26 @@ mod tests {
     fn an_output_folder_holds_one_kind_of_demo() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("demo");
-        DemoPlan::new(true, false).claim_output(&out).unwrap();
-        DemoPlan::new(true, false).claim_output(&out).unwrap();
-        let err = DemoPlan::new(false, false).claim_output(&out).unwrap_err();
+        let models = Some(Path::new("/models/a"));
+        let claimed = DemoPlan::new(true, false)
+            .claim_output(&out, models)
+            .unwrap();
+        assert!(claimed.is_absolute());
+        DemoPlan::new(true, false)
+            .claim_output(&out, models)
+            .unwrap();
+        let err = DemoPlan::new(false, false)
+            .claim_output(&out, models)
+            .unwrap_err();
         assert!(err.to_string().contains("another kind of demo"), "{err}");
+        let other = Some(Path::new("/models/b"));
+        let err = DemoPlan::new(true, false)
+            .claim_output(&out, other)
+            .unwrap_err();
+        assert!(err.to_string().contains("/models/a"), "{err}");
         std::fs::write(dir.path().join("other.txt"), "x").unwrap();
         let err = DemoPlan::new(false, false)
-            .claim_output(dir.path())
+            .claim_output(dir.path(), models)
             .unwrap_err();
         assert!(err.to_string().contains("not empty"), "{err}");
     }

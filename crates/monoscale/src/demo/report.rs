@@ -309,11 +309,22 @@ impl DemoReport {
             f3(Some(u.depth.gt_over_pred_median)),
             f3(Some(s.depth.gt_over_pred_median)),
         );
-        let cam = |m: &ModelReport| f3(m.depth.camera_height.as_ref().map(|d| d.metrics.abs_rel));
+        // Rescaled scores cover the frames that had a factor: the count is shown when short.
+        let counted = |m: &ModelReport, d: Option<&DepthReport>| match d {
+            Some(d) if d.images < m.depth.none.images => {
+                format!(
+                    "{:.3} ({} of {} frames)",
+                    d.metrics.abs_rel, d.images, m.depth.none.images
+                )
+            }
+            Some(d) => format!("{:.3}", d.metrics.abs_rel),
+            None => "n/a".into(),
+        };
+        let cam = |m: &ModelReport| counted(m, m.depth.camera_height.as_ref());
         row("depth abs_rel, camera-height scaled", cam(u), cam(s));
-        let dnet = |m: &ModelReport| f3(m.depth.dnet.as_ref().map(|d| d.metrics.abs_rel));
+        let dnet = |m: &ModelReport| counted(m, m.depth.dnet.as_ref());
         row("depth abs_rel, DNet-rescaled", dnet(u), dnet(s));
-        let ransac = |m: &ModelReport| f3(m.depth.ransac.as_ref().map(|d| d.metrics.abs_rel));
+        let ransac = |m: &ModelReport| counted(m, m.depth.ransac.as_ref());
         row("depth abs_rel, RANSAC-plane-rescaled", ransac(u), ransac(s));
         row(
             "depth abs_rel, median-scaled",
@@ -383,7 +394,9 @@ fn checks(
             pass: Some(scaled.depth.abs_rel <= MAX_SCALED_ABS_REL),
         },
         Check {
-            claim: format!("scaled depth: median(exact / predicted) within 1 ± {METRIC_TOLERANCE}"),
+            claim: format!(
+                "scaled depth: median(exact) / median(predicted), mean over frames, within 1 ± {METRIC_TOLERANCE}"
+            ),
             measured: format!("{:.3}", scaled.depth.gt_over_pred_median),
             pass: Some(near_one(scaled.depth.gt_over_pred_median)),
         },

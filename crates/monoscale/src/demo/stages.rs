@@ -63,8 +63,7 @@ impl StageRecord {
 
 /// The committed runs of the source tree this binary was built from.
 pub fn default_models_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo");
-    dir.canonicalize().unwrap_or(dir)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo")
 }
 
 /// Renders the world into `OUT/world` unless it is there: into a temporary folder first,

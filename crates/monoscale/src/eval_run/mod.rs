@@ -24,6 +24,8 @@ use serde::Serialize;
 
 pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M};
 
+/// `max_frames` for scoring every frame of the sequence.
+pub const ALL_FRAMES: usize = 0;
 /// Frames per forward pass.
 const BATCH: usize = 8;
 /// A mask value above this counts as ground for the IoU.
@@ -174,7 +176,15 @@ pub fn evaluate_model(
                 });
             }
             if let Some(mask) = &prediction.plane_mask {
-                let ground = ground_mask(&ground_dir.join(format!("{:06}.png", frame.index)))?;
+                let ground_path = ground_dir.join(format!("{:06}.png", frame.index));
+                let ground = ground_mask(&ground_path)?;
+                if ground.len() != mask.len() {
+                    bail!(
+                        "{}: a road mask of {} pixels for {h}x{w} nets",
+                        ground_path.display(),
+                        ground.len()
+                    );
+                }
                 for (m, g) in mask.iter().zip(&ground) {
                     let (m, g) = (*m > MASK_THRESHOLD, *g);
                     intersection += usize::from(m && g);

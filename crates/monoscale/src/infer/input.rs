@@ -82,20 +82,7 @@ pub fn open_input(
     } else if path.join(CAMERA_TOML).is_file() {
         open_folder_with_camera(path, &path.join(CAMERA_TOML), &options)?
     } else if path.join("calib.txt").is_file() && path.join("image_2").is_dir() {
-        let number: u32 = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .and_then(|n| n.parse().ok())
-            .with_context(|| {
-                format!(
-                    "{}: a KITTI sequence folder is named by its number (sequences/NN)",
-                    path.display()
-                )
-            })?;
-        let root = path
-            .parent()
-            .and_then(Path::parent)
-            .context("a KITTI sequence folder sits in ROOT/sequences/")?;
+        let (root, number) = kitti_sequence(path)?;
         open_kitti_odometry(root, number, 2, &options)?
     } else {
         bail!(
@@ -105,6 +92,28 @@ pub fn open_input(
         );
     };
     Ok(Input::Sequence(seq))
+}
+
+/// `ROOT` and `NN` of a KITTI sequence folder `ROOT/sequences/NN`; any other layout is an
+/// error (the reader opens `ROOT/sequences/NN` by number).
+fn kitti_sequence(path: &Path) -> anyhow::Result<(&Path, u32)> {
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
+    let number: Option<u32> = name.parse().ok();
+    let parent = path.parent();
+    match (number, parent, parent.and_then(Path::parent)) {
+        (Some(n), Some(p), Some(root))
+            if format!("{n:02}") == name && p.file_name().is_some_and(|f| f == "sequences") =>
+        {
+            Ok((root, n))
+        }
+        _ => bail!(
+            "{}: a KITTI sequence folder is ROOT/sequences/NN (two digits)",
+            path.display()
+        ),
+    }
 }
 
 fn check_height(height_m: f64) -> anyhow::Result<()> {

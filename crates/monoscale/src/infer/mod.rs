@@ -26,8 +26,10 @@ use outputs::{Extras, FOLDERS, write_frame};
 
 /// Frames per forward pass.
 const BATCH: usize = 8;
-/// The summary file; its presence marks a folder `infer` may write into again.
+/// The summary file, written last.
 const SUMMARY: &str = "summary.json";
+/// The file that marks a folder as an infer output, written first.
+const MARKER: &str = "monoscale-infer.txt";
 /// Frame rate assumed for TUM timestamps when the input has none, Hz.
 const DEFAULT_RATE_HZ: f64 = 10.0;
 
@@ -188,6 +190,16 @@ fn infer_sequence(
             .expect("a valid template")
             .progress_chars("=> "),
     );
+    let mut names = std::collections::BTreeMap::new();
+    for frame in &seq.frames {
+        if let Some(other) = names.insert(stem(&frame.path), &frame.path) {
+            bail!(
+                "{} and {} would write the same output files (one name, two extensions): keep one",
+                other.display(),
+                frame.path.display()
+            );
+        }
+    }
     let mut scales = Vec::new();
     let mut readable = Vec::new(); // positions in seq.frames that decoded
     for chunk in (0..seq.frames.len()).collect::<Vec<_>>().chunks(BATCH) {
@@ -344,19 +356,48 @@ fn write_scale_csv(path: &Path, rows: &[FrameScale]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Creates the output folders; a non-empty folder that is not an earlier `infer` output is
-/// refused (nothing in it is touched).
+/// Makes `out` an empty infer output: a new or empty folder gets the marker file; a folder
+/// with the marker (an earlier infer output, finished or not) has the files infer writes
+/// removed first, so nothing stale remains; any other non-empty folder is refused, nothing in
+/// it touched. `summary.json` is written last, so its presence means a finished output.
 fn prepare_output(out: &Path) -> anyhow::Result<()> {
-    if out.is_dir() && std::fs::read_dir(out)?.next().is_some() && !out.join(SUMMARY).is_file() {
-        bail!(
-            "{} is not empty and holds no earlier infer output ({SUMMARY}): give another --out",
-            out.display()
-        );
+    let marker = out.join(MARKER);
+    let listing =
+        |dir: &Path| std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()));
+    if out.is_dir() && listing(out)?.next().is_some() {
+        if !marker.is_file() {
+            bail!(
+                "{} is not empty and holds no earlier infer output ({MARKER}): give another --out",
+                out.display()
+            );
+        }
+        for entry in listing(out)? {
+            let path = entry?.path();
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default();
+            let ours = FOLDERS.contains(&name)
+                || [SUMMARY, "scale.csv"].contains(&name)
+                || name.starts_with("trajectory");
+            let removed = if !ours {
+                Ok(())
+            } else if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.with_context(|| format!("removing the earlier output {}", path.display()))?;
+        }
     }
     for folder in FOLDERS {
         let dir = out.join(folder);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    write_atomic(
+        &marker,
+        b"# a monoscale infer output; infer may replace what it wrote here\n",
+    )?;
     Ok(())
 }
 

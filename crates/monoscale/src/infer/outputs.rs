@@ -9,6 +9,7 @@ use anyhow::Context as _;
 use image::RgbImage;
 use monoscale_data::depth::{DepthMap, write_depth_png};
 use monoscale_data::picture::{depth_image, write_mask_png, write_png};
+use monoscale_geom::nalgebra::Point2;
 use monoscale_geom::{Intrinsics, write_atomic};
 
 /// The per-frame folders under the output folder.
@@ -97,9 +98,9 @@ fn write_ply(
         if !(d.is_finite() && d > 0.0 && d < max_depth_m) {
             continue;
         }
-        let (u, v) = ((i % w) as f64, (i / w) as f64);
-        let z = f64::from(d);
-        for coordinate in [(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z] {
+        let pixel = Point2::new((i % w) as f64, (i / w) as f64);
+        let p = k.backproject(&pixel, f64::from(d));
+        for coordinate in [p.x, p.y, p.z] {
             body.extend_from_slice(&(coordinate as f32).to_le_bytes());
         }
         body.extend_from_slice(&rgb.get_pixel((i % w) as u32, (i / w) as u32).0);
