@@ -185,6 +185,6 @@ mod tests {
         );
         let c = plan.config(Stage::DepthPose).unwrap();
         assert_eq!(c.schedule.max_iterations_per_epoch, 0);
-        assert_eq!(c.schedule.depth_pose_epochs, 6);
+        assert_eq!(c.schedule.depth_pose_epochs, 8);
     }
 }
