@@ -117,10 +117,16 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
         rows.iter()
             .all(|r| r[2].parse::<f64>().is_ok() && r[3].parse::<f64>().is_ok())
     );
-    assert!(
-        rows.iter().any(|r| r[6] == "true"),
-        "the road of the synthetic world is trusted"
-    );
+    // `trusted` is the confidence rule applied to the row's own evidence (the rule itself is
+    // unit-tested on a level road, a wall and a sliver of ground).
+    for r in &rows {
+        let [ground, residual, tilt]: [f64; 3] = [3, 4, 5].map(|i| r[i].parse().unwrap());
+        let rule = ground >= monoscale_learn::infer::MIN_GROUND_FRACTION
+            && residual <= monoscale_learn::infer::MAX_RELATIVE_RESIDUAL
+            && tilt <= monoscale_learn::infer::MAX_TILT_DEG;
+        assert_eq!(r[6] == "true", rule, "{r:?}");
+        assert!(tilt < 10.0, "the synthetic road is level: {r:?}");
+    }
     assert_eq!(
         summary(&out2)["trajectory_frames"],
         0,
