@@ -34,6 +34,13 @@ fn world(dir: &Path) -> PathBuf {
     world
 }
 
+/// Runs `monoscale infer --run RUN --input INPUT --out OUT EXTRA...`.
+fn infer(run: &str, input: &str, out: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["infer", "--run", run, "--input", input, "--out", out];
+    args.extend_from_slice(extra);
+    monoscale(&args)
+}
+
 fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
@@ -44,16 +51,12 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
     let world = world(dir.path());
     let sequence = world.join("sequences/00");
     let out = dir.path().join("out");
-    success_of(monoscale(&[
-        "infer",
-        "--run",
+    success_of(infer(
         path_str(&model("depth-pose")),
-        "--input",
         path_str(&sequence),
-        "--out",
         path_str(&out),
-        "--ply",
-    ]));
+        &["--ply"],
+    ));
     let s = summary(&out);
     assert_eq!(s["frames_written"], 12);
     assert_eq!(s["trajectory_frames"], 12);
@@ -87,15 +90,12 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
     // into an infer output replaces it, a foreign non-empty folder is refused.
     let out2 = dir.path().join("out2");
     for round in 0..2 {
-        success_of(monoscale(&[
-            "infer",
-            "--run",
+        success_of(infer(
             path_str(&model("plane")),
-            "--input",
             path_str(&sequence),
-            "--out",
             path_str(&out2),
-        ]));
+            &[],
+        ));
         if round == 0 {
             std::fs::write(out2.join("depth/stale.png"), b"from an earlier input").unwrap();
         }
@@ -132,15 +132,12 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
         0,
         "no egomotion net in a plane run"
     );
-    let err = expect_failure(&[
-        "infer",
-        "--run",
+    let err = failure_of(infer(
         path_str(&model("plane")),
-        "--input",
         path_str(&sequence),
-        "--out",
         path_str(&world),
-    ]);
+        &[],
+    ));
     assert!(err.contains("not empty"), "{err}");
 }
 
@@ -162,15 +159,12 @@ fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
     let camera = "fx = 185.6\nfy = 184.32\ncx = 160.0\ncy = 48.0\ncamera_height_m = 1.7\nframe_rate_hz = 10.0\n";
     std::fs::write(images.join("camera.toml"), camera).unwrap();
     let out = dir.path().join("out");
-    success_of(monoscale(&[
-        "infer",
-        "--run",
+    success_of(infer(
         path_str(&model("depth-pose")),
-        "--input",
         path_str(&images),
-        "--out",
         path_str(&out),
-    ]));
+        &[],
+    ));
     let s = summary(&out);
     assert_eq!(s["frames_written"], 4);
     let skipped = s["skipped"].as_array().unwrap();
@@ -185,37 +179,25 @@ fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
     assert_eq!(s["trajectory_frames"], 4);
 
     let one = images.join("000004.png");
-    let err = expect_failure(&[
-        "infer",
-        "--run",
+    let err = failure_of(infer(
         path_str(&model("plane")),
-        "--input",
         path_str(&one),
-        "--out",
         path_str(&dir.path().join("one")),
-    ]);
+        &[],
+    ));
     assert!(err.contains("--camera"), "{err}");
-    success_of(monoscale(&[
-        "infer",
-        "--run",
+    success_of(infer(
         path_str(&model("plane")),
-        "--input",
         path_str(&one),
-        "--out",
         path_str(&dir.path().join("one")),
-        "--camera",
-        path_str(&images.join("camera.toml")),
-        "--npy",
-    ]));
+        &["--camera", path_str(&images.join("camera.toml")), "--npy"],
+    ));
     assert!(dir.path().join("one/npy/000004.npy").is_file());
-    let err = expect_failure(&[
-        "infer",
-        "--run",
+    let err = failure_of(infer(
         path_str(&dir.path().join("no-run")),
-        "--input",
         path_str(&one),
-        "--out",
         path_str(&dir.path().join("x")),
-    ]);
+        &[],
+    ));
     assert!(err.contains("no-run"), "{err}");
 }

@@ -17,10 +17,24 @@ use monoscale_data::sample::{PairIndex, Sequence};
 use monoscale_geom::nalgebra::Vector6;
 use monoscale_geom::{Intrinsics, Pose, se3_exp};
 
-use crate::checkpoint::checkpoint_paths;
+use crate::checkpoint::{Checkpointed, checkpoint_paths};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::fit_ground_plane;
 use crate::train::{RunDir, RunInfo, TrainConfig, TrainError, intrinsics_tensors};
+
+/// The net `N` of the checkpoint folder `dir`, or `None` when the folder has none (a stage-1
+/// run has no plane net, a stage-2 run no egomotion net).
+fn load_if_present<N: Checkpointed>(
+    dir: &Path,
+    config: &N::Config,
+    device: &Device,
+) -> Result<Option<N>, TrainError> {
+    if checkpoint_paths::<N>(dir).1.is_file() {
+        Ok(Some(crate::train::load_net::<N>(dir, config, device)?))
+    } else {
+        Ok(None)
+    }
+}
 
 /// Frame pairs per egomotion forward pass when composing a trajectory.
 const MOTION_BATCH: usize = 8;
@@ -63,24 +77,8 @@ impl RunModel {
             );
         }
         let depth = crate::train::load_net::<DepthNet>(&dir, &config.depth_net(), device)?;
-        let egomotion = if checkpoint_paths::<EgomotionNet>(&dir).1.is_file() {
-            Some(crate::train::load_net::<EgomotionNet>(
-                &dir,
-                &config.egomotion_net(),
-                device,
-            )?)
-        } else {
-            None
-        };
-        let plane = if checkpoint_paths::<PlaneNet>(&dir).1.is_file() {
-            Some(crate::train::load_net::<PlaneNet>(
-                &dir,
-                &config.plane_net(),
-                device,
-            )?)
-        } else {
-            None
-        };
+        let egomotion = load_if_present::<EgomotionNet>(&dir, &config.egomotion_net(), device)?;
+        let plane = load_if_present::<PlaneNet>(&dir, &config.plane_net(), device)?;
         Ok(Self {
             config,
             info,
