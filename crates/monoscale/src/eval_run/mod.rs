@@ -16,6 +16,7 @@ use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
 use monoscale_data::synth::{DatasetManifest, open_synthetic};
 use monoscale_eval::{
     DepthMap, DepthOptions, DepthReport, DepthScaling, ScaleFactorRow, evaluate_depth_maps,
+    scale_factor_stats,
 };
 use monoscale_geom::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 use monoscale_learn::device::DeviceSpec;
@@ -211,7 +212,8 @@ pub fn evaluate_model(
     };
     let depth_dnet = rescaled_depth(&pairs, &dnet)?;
     let depth_ransac = rescaled_depth(&pairs, &ransac)?;
-    let (scale_mean, scale_std) = mean_std(&factors);
+    let stats = scale_factor_stats(&frame_scales).ok();
+    let (scale_mean, scale_std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
     let gt_poses = data.join("poses").join(format!("{number:02}.txt"));
     let odometry = motion::evaluate_motion(model, &seq, count, &gt_poses)?;
     Ok(RunEvaluation {
@@ -308,14 +310,4 @@ pub fn ground_mask(path: &Path) -> anyhow::Result<Vec<bool>> {
         .with_context(|| format!("reading the road mask {}", path.display()))?
         .to_luma8();
     Ok(image.pixels().map(|p| p.0[0] > 127).collect())
-}
-
-fn mean_std(values: &[f64]) -> (Option<f64>, Option<f64>) {
-    if values.is_empty() {
-        return (None, None);
-    }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-    (Some(mean), Some(var.sqrt()))
 }

@@ -52,14 +52,14 @@ pub fn evaluate_motion(
         return Ok(None);
     };
     let gt = read_kitti_poses(gt_path)?;
+    let matched = match_frames(&gt, &trajectory, gt_path, Path::new("the predicted motion"))?;
     let score = |alignment| -> anyhow::Result<_> {
-        let matched = match_frames(&gt, &trajectory, gt_path, Path::new("the predicted motion"))?;
         let options = OdometryOptions {
             protocol: Protocol::Kitti,
             alignment,
             segment_lengths_m: SEGMENT_LENGTHS_M.to_vec(),
         };
-        Ok(evaluate_odometry(matched, &options)?)
+        Ok(evaluate_odometry(matched.clone(), &options)?)
     };
     let unaligned = score(Alignment::None)?;
     let aligned = score(Alignment::Scale)?;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
 use image::RgbImage;
-use monoscale_data::folder::{CAMERA_TOML, open_folder_with_camera, read_camera_toml};
+use monoscale_data::folder::{CAMERA_TOML, open_folder, open_folder_with_camera, read_camera_toml};
 use monoscale_data::kitti_odometry::open_kitti_odometry;
 use monoscale_data::resize::{Resolution, resize_rgb8, resized_intrinsics};
 use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
@@ -80,7 +80,7 @@ pub fn open_input(
     let seq = if let Some(camera) = camera {
         open_folder_with_camera(path, camera, &options)?
     } else if path.join(CAMERA_TOML).is_file() {
-        open_folder_with_camera(path, &path.join(CAMERA_TOML), &options)?
+        open_folder(path, &options)?
     } else if path.join("calib.txt").is_file() && path.join("image_2").is_dir() {
         let (root, number) = kitti_sequence(path)?;
         open_kitti_odometry(root, number, 2, &options)?

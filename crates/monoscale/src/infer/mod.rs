@@ -14,6 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use monoscale_data::image_buf::ImageF32;
 use monoscale_data::sample::Sequence;
 use monoscale_eval::plot::plot_path;
+use monoscale_eval::{ScaleFactorRow, scale_factor_stats};
 use monoscale_geom::{
     Intrinsics, Pose, Trajectory, write_atomic, write_kitti_poses, write_tum_poses,
 };
@@ -324,14 +325,19 @@ fn summarise(
     trajectory_frames: usize,
     gaps: Vec<(usize, usize)>,
 ) -> anyhow::Result<Summary> {
-    let trusted: Vec<f64> = scales
+    let trusted: Vec<ScaleFactorRow> = scales
         .iter()
         .filter(|s| s.trusted)
-        .filter_map(|s| s.scale_factor)
+        .filter_map(|s| {
+            Some(ScaleFactorRow {
+                sequence: "input".into(),
+                frame: s.frame,
+                scale_factor: s.scale_factor?,
+            })
+        })
         .collect();
-    let n = trusted.len() as f64;
-    let mean = (!trusted.is_empty()).then(|| trusted.iter().sum::<f64>() / n);
-    let std = mean.map(|m| (trusted.iter().map(|s| (s - m).powi(2)).sum::<f64>() / n).sqrt());
+    let stats = scale_factor_stats(&trusted).ok();
+    let (mean, std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
     write_scale_csv(&args.out.join("scale.csv"), &scales)?;
     Ok(Summary {
         run: args.run.clone(),
