@@ -70,6 +70,14 @@ pub enum DataError {
     /// A geometry routine (calibration, poses, intrinsics) failed.
     #[error(transparent)]
     Geom(#[from] monoscale_geom::GeomError),
+    /// A video file could not be read or decoded.
+    #[error("{path}: {message}")]
+    Video {
+        /// The video file.
+        path: PathBuf,
+        /// What went wrong, and what is read instead.
+        message: String,
+    },
     /// An argument or option is out of its valid range.
     #[error("invalid {what}: {message}")]
     Invalid {

@@ -12,7 +12,7 @@
 use std::path::Path;
 
 use monoscale_geom::Intrinsics;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::DataError;
 use crate::listing::{list_images, read_text};
@@ -22,7 +22,7 @@ use crate::sample::{Frame, Sequence, SequenceOptions};
 pub const CAMERA_TOML: &str = "camera.toml";
 
 /// The contents of `camera.toml`; every field is required.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraToml {
     /// Focal length along `u`, pixels at the native image size.

@@ -19,6 +19,7 @@ pub mod resize;
 pub mod robotcar;
 pub mod sample;
 pub mod static_frames;
+pub mod video;
 
 pub use error::DataError;
 pub mod synth;

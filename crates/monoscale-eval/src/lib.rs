@@ -9,6 +9,7 @@
 //!   ([`read_image_scale_factors`], for example camera-height factors).
 //! - Scale factors ([`read_scale_factors`], [`scale_factor_stats`]): mean and standard deviation
 //!   overall and per sequence.
+//! - Results tables ([`ResultTable`]): the paper's tables as markdown, CSV and JSON.
 //! - Plots ([`plot`]): PNG and SVG, text drawn with an embedded font (no system library).
 //!
 //! Every function takes an options struct and returns a serialisable report; readable tables
@@ -27,6 +28,7 @@ pub mod plot;
 pub mod report;
 mod scale_factor;
 mod segments;
+mod table;
 
 pub use align::{Alignment, align_trajectory};
 pub use depth::{
@@ -48,3 +50,4 @@ pub use scale_factor::{
     scale_factor_stats, write_scale_factors,
 };
 pub use segments::{KITTI_SEGMENT_LENGTHS_M, SegmentError, segment_errors, travelled_distances_m};
+pub use table::{ResultTable, TableColumn, TableRow};

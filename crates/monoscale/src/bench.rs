@@ -32,6 +32,8 @@ pub enum BenchCommand {
     /// The depth and egomotion nets against PyTorch on the same machine (inference, and a
     /// nets-only training step with a placeholder loss).
     Nets(NetsBenchArgs),
+    /// Frames per second of `monoscale infer` end to end at 192x640, and of the nets alone.
+    Infer(crate::bench_infer::InferBenchArgs),
     /// One full stage-3 training iteration (loader batch, nets, warp, every loss term, plane
     /// fit, backward, Adam) against PyTorch doing the same iteration.
     Train(crate::bench_train::TrainBenchArgs),
@@ -87,7 +89,30 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Nets(args) => bench_nets(&args),
         BenchCommand::Train(args) => crate::bench_train::run(&args),
+        BenchCommand::Infer(args) => crate::bench_infer::run(&args),
     }
+}
+
+/// The CPU's model name from `/proc/cpuinfo` ("unknown" where there is none), so that every
+/// figure names the machine it was measured on.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The 1, 5 and 15 minute load averages from `/proc/loadavg` (a shared machine's timings
+/// are read with them).
+pub fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut fields = text.split_whitespace().map(|f| f.parse::<f64>().ok());
+    Some([fields.next()??, fields.next()??, fields.next()??])
 }
 
 /// Seconds of the fastest of `iters` timed runs of `f`, after one warm-up run.
@@ -344,6 +369,7 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
     };
     let report = json!({
         "device": spec.to_string(),
+        "cpu_model": cpu_model(),
         "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         "infer_size": [args.height, args.width],
         "train_size": [args.train_height, args.train_width],

@@ -32,6 +32,8 @@ use monoscale_learn::train::{
 use monoscale_ops::optim::FusedAdamConfig;
 use serde_json::{Value, json};
 
+use crate::bench::{cpu_model, load_average};
+
 /// The epoch the iteration is timed in: the second, where the scale terms count (stage 3's
 /// `scale_start_epoch`).
 const EPOCH: usize = 1;
@@ -478,26 +480,6 @@ fn faster_report(best: Option<Value>, mut latest: Value) -> anyhow::Result<Value
     }
     latest["train_step_s"] = json!(fastest);
     Ok(latest)
-}
-
-/// `model name` of the first CPU in `/proc/cpuinfo`.
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|text| {
-            text.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, name)| name.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// The 1, 5 and 15 minute load averages from `/proc/loadavg`.
-fn load_average() -> Option<[f64; 3]> {
-    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
-    let mut fields = text.split_whitespace().map(|f| f.parse::<f64>().ok());
-    Some([fields.next()??, fields.next()??, fields.next()??])
 }
 
 fn mean(values: &[f64]) -> f64 {

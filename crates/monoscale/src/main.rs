@@ -3,11 +3,13 @@
 
 mod allocator;
 mod bench;
+mod bench_infer;
 mod bench_train;
 mod data;
 mod demo;
 mod eval;
 mod eval_run;
+mod experiment;
 mod infer;
 mod synth;
 mod train;
@@ -34,6 +36,9 @@ enum Command {
     Data(data::DataArgs),
     /// Evaluate odometry, depth or scale factors against ground truth.
     Eval(eval::EvalArgs),
+    /// The paper's Tables I-V (scale factor, ablation, depth, odometry, retraining) from
+    /// training runs on a synthetic world.
+    Experiment(experiment::ExperimentArgs),
     /// Time the networks and a full training step (and compare them with PyTorch).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -50,6 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Data(args) => data::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Experiment(args) => experiment::run(args),
         Command::Bench(command) => bench::run(command),
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),

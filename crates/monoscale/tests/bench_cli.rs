@@ -1,5 +1,5 @@
-//! `monoscale bench train` at a tiny size without PyTorch: the JSON report has its keys, and
-//! the instrumented split adds up to about the un-instrumented step (no timing thresholds).
+//! `monoscale bench train` and `bench infer` at a tiny size without PyTorch: the JSON reports
+//! have their keys, and their parts add up (no timing thresholds).
 
 mod common;
 
@@ -75,4 +75,25 @@ fn bench_train_reports_the_step_and_its_split() {
         mismatches.push(mismatch);
     }
     panic!("the split never came within 25 % of the step: {mismatches:?}");
+}
+
+#[test]
+fn bench_infer_reports_end_to_end_and_nets_alone() {
+    let report = json_of(monoscale(&[
+        "bench", "infer", "--preset", "tiny", "--frames", "3", "--rounds", "1", "--json",
+    ]));
+    assert_eq!(report["frames"], 3);
+    let number = |key: &str| {
+        report[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} in {report}"))
+    };
+    let (end_to_end, nets) = (number("end_to_end_s"), number("nets_s"));
+    assert!(end_to_end > 0.0 && nets > 0.0, "{report}");
+    assert!((number("end_to_end_fps") - 3.0 / end_to_end).abs() < 1e-9);
+    let parts = number("depth_plane_fit_s") + number("egomotion_s");
+    assert!((parts - nets).abs() < 1e-9, "{report}");
+    assert!(report["cpu_model"].is_string());
+    let err = expect_failure(&["bench", "infer", "--preset", "tiny", "--frames", "1"]);
+    assert!(err.contains("at least 2 frames"), "{err}");
 }

@@ -8,11 +8,6 @@ use std::path::{Path, PathBuf};
 mod common;
 use common::*;
 
-/// The committed unscaled model.
-fn models() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo")
-}
-
 fn number(v: &serde_json::Value, path: &str) -> f64 {
     path.split('.')
         .fold(v, |v, key| &v[key])
@@ -157,21 +152,10 @@ fn replay_config(run: &Path, out: &Path, epochs_key: &str, iterations: usize) ->
 fn committed_models_replay_their_recorded_first_iterations() {
     const ITERATIONS: usize = 3;
     let dir = tempfile::tempdir().unwrap();
-    let world = dir.path().join("world");
     // The world the committed runs were trained on (docs/training.md, "The demo's models").
-    success_of(monoscale(&[
-        "synth",
-        "--out",
-        path_str(&world),
-        "--height",
-        "96",
-        "--width",
-        "320",
-        "--frames",
-        "300",
-    ]));
+    let world = demo_size_world(dir.path(), 6, 300);
     let data = format!("synthetic:{}", path_str(&world));
-    let committed = models();
+    let committed = demo_models();
     for (stage, epochs_key, init) in [
         ("depth-pose", "depth_pose_epochs", None),
         ("plane", "plane_epochs", Some(committed.join("depth-pose"))),

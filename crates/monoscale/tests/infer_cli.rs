@@ -6,32 +6,16 @@ use std::path::{Path, PathBuf};
 mod common;
 use common::*;
 
-/// The committed scaled-ready model: the stage-2 run (depth + plane) has no egomotion, so the
+/// A run of the committed model: the stage-2 run (depth + plane) has no egomotion, so the
 /// tests use the stage-1 run with its egomotion net for trajectories and the stage-2 run for
 /// masks.
 fn model(stage: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models/demo")
-        .join(stage)
+    demo_models().join(stage)
 }
 
 /// A 12-frame synthetic sequence at the committed model's size.
 fn world(dir: &Path) -> PathBuf {
-    let world = dir.join("world");
-    success_of(monoscale(&[
-        "synth",
-        "--out",
-        path_str(&world),
-        "--sequences",
-        "1",
-        "--frames",
-        "12",
-        "--height",
-        "96",
-        "--width",
-        "320",
-    ]));
-    world
+    demo_size_world(dir, 1, 12)
 }
 
 /// Runs `monoscale infer --run RUN --input INPUT --out OUT EXTRA...`.
@@ -105,6 +89,8 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
         "an earlier output is replaced, not mixed"
     );
     assert!(out2.join("mask/000000.png").is_file());
+    let plot = image::open(out2.join("scale.png")).unwrap();
+    assert!(plot.width() > 0 && out2.join("scale.svg").is_file());
     let csv = std::fs::read_to_string(out2.join("scale.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(
@@ -200,4 +186,26 @@ fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
         &[],
     ));
     assert!(err.contains("no-run"), "{err}");
+}
+
+#[cfg(not(feature = "video"))]
+#[test]
+fn a_video_without_the_video_feature_says_how_to_read_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("drive.mp4");
+    std::fs::write(&video, b"an mp4 file").unwrap();
+    let out = dir.path().join("out");
+    let err = failure_of(infer(
+        path_str(&model("depth-pose")),
+        path_str(&video),
+        path_str(&out),
+        &[],
+    ));
+    assert!(err.contains("drive.mp4: a video"), "{err}");
+    assert!(err.contains("--features video"), "{err}");
+    assert!(err.contains("ffmpeg -i"), "{err}");
+    assert!(
+        !out.exists(),
+        "nothing is written for input that cannot be read"
+    );
 }

@@ -89,6 +89,32 @@ impl RunModel {
         })
     }
 
+    /// Freshly initialised depth, egomotion and plane nets of `config`, as a scaled run would
+    /// hold them: for benchmarks, whose timings do not depend on the weights.
+    pub fn untrained(config: TrainConfig, device: &Device) -> Result<Self, TrainError> {
+        config.validate().map_err(|message| TrainError::BadValue {
+            what: "config",
+            value: message,
+            expected: "a valid training config",
+        })?;
+        Ok(Self {
+            depth: config.depth_net().init(device)?,
+            egomotion: Some(config.egomotion_net().init(device)?),
+            plane: Some(config.plane_net().init(device)?),
+            info: RunInfo {
+                format: crate::train::RUN_FORMAT,
+                stage: crate::train::Stage::Scaled,
+                init: None,
+                plane: None,
+                scale_losses: crate::train::ScaleLosses::PAPER,
+                camera_height_m: None,
+                data: "untrained".into(),
+            },
+            config,
+            device: device.clone(),
+        })
+    }
+
     /// Takes the plane net of the run at `root` (a `plane` or `scaled` run of the same image
     /// size) in place of this run's own: an unscaled stage-1 model gets its scale factor from
     /// the stage-2 plane net trained on it.
@@ -120,6 +146,11 @@ impl RunModel {
             &self.device,
         )?);
         Ok(self)
+    }
+
+    /// Whether the model has a plane net (and so a scale factor per frame).
+    pub fn has_plane(&self) -> bool {
+        self.plane.is_some()
     }
 
     /// The image size the nets take, `(height, width)`.
@@ -235,6 +266,22 @@ impl RunModel {
         seq: &Sequence,
         positions: &[usize],
     ) -> Result<Option<Vec<Pose>>, TrainError> {
+        let motions = self.predict_sequence_motion(seq, positions)?;
+        Ok(motions.map(|m| match positions {
+            [] => Vec::new(),
+            _ => compose_motions(&m),
+        }))
+    }
+
+    /// `T_second_first` between each frame at `positions` of `seq` and the next (one fewer
+    /// than `positions`), from the egomotion net with their Farneback flow at the run's
+    /// settings; `None` without an egomotion net. The motions alone, before composing, let a
+    /// caller rescale them or swap in other rotations (the paper's Table IV).
+    pub fn predict_sequence_motion(
+        &self,
+        seq: &Sequence,
+        positions: &[usize],
+    ) -> Result<Option<Vec<Pose>>, TrainError> {
         if self.egomotion.is_none() {
             return Ok(None);
         }
@@ -245,11 +292,7 @@ impl RunModel {
                 second: w[1],
             })
             .collect();
-        let mut poses = Vec::with_capacity(positions.len());
-        let mut t_first_cam = Pose::identity();
-        if !positions.is_empty() {
-            poses.push(t_first_cam);
-        }
+        let mut motions = Vec::with_capacity(pairs.len());
         for chunk in pairs.chunks(MOTION_BATCH) {
             let samples = chunk
                 .iter()
@@ -272,16 +315,26 @@ impl RunModel {
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             // Target = the earlier frame, source = the later: the net gives T_second_first.
-            let motions = self
-                .predict_motion(&firsts, &seconds, &flows)?
-                .unwrap_or_default();
-            for t_second_first in motions {
-                t_first_cam *= t_second_first.inverse();
-                poses.push(t_first_cam);
-            }
+            motions.extend(
+                self.predict_motion(&firsts, &seconds, &flows)?
+                    .unwrap_or_default(),
+            );
         }
-        Ok(Some(poses))
+        Ok(Some(motions))
     }
+}
+
+/// `T_first_cam` of each frame from `T_second_first` between consecutive frames: the first
+/// frame is the origin, so there is one pose more than motions.
+pub fn compose_motions(motions: &[Pose]) -> Vec<Pose> {
+    let mut t_first_cam = Pose::identity();
+    let mut poses = Vec::with_capacity(motions.len() + 1);
+    poses.push(t_first_cam);
+    for t_second_first in motions {
+        t_first_cam *= t_second_first.inverse();
+        poses.push(t_first_cam);
+    }
+    poses
 }
 
 /// Frames as one `[B, 3, H, W]` tensor; a frame of another size is an error.
@@ -321,4 +374,32 @@ fn read_values(data: TensorData) -> Result<Vec<f32>, TrainError> {
             value: format!("{e:?}"),
             expected: "f32 values",
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use monoscale_geom::nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn motions_compose_into_poses_from_the_first_frame() {
+        // Driving 1 m forward (+z) a frame and turning 0.1 rad about y once: the
+        // first frame's origin is 1 m behind the second camera.
+        let back = Pose::from_parts(
+            Translation3::new(0.0, 0.0, -1.0),
+            UnitQuaternion::identity(),
+        );
+        let turn = UnitQuaternion::from_euler_angles(0.0, 0.1, 0.0);
+        let motions = [
+            back,
+            Pose::from_parts(Translation3::new(0.0, 0.0, -1.0), turn),
+        ];
+        let poses = compose_motions(&motions);
+        assert_eq!(poses.len(), 3);
+        assert!((poses[0].translation.vector).norm() < 1e-12);
+        assert!((poses[1].translation.vector.z - 1.0).abs() < 1e-12);
+        let expected = back.inverse() * motions[1].inverse();
+        assert!((poses[2].translation.vector - expected.translation.vector).norm() < 1e-12);
+        assert!((poses[2].rotation.angle() - 0.1).abs() < 1e-12);
+    }
 }

@@ -23,7 +23,7 @@ use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 use serde::Serialize;
 
-pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M};
+pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M, score_trajectory};
 
 /// `max_frames` for scoring every frame of the sequence.
 pub const ALL_FRAMES: usize = 0;
@@ -41,6 +41,9 @@ pub struct RunArgs {
     /// A synthetic dataset written by `monoscale synth` at the run's image size.
     #[arg(long)]
     data: PathBuf,
+    /// The plane net to use when the run has none (a stage-1 run takes its stage-2 run's).
+    #[arg(long)]
+    plane: Option<PathBuf>,
     /// The sequence number (default: the dataset's first test sequence).
     #[arg(long)]
     sequence: Option<u32>,
@@ -93,25 +96,29 @@ pub struct RunEvaluation {
 /// Runs `monoscale eval run` and prints its JSON.
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let device = args.device.parse::<DeviceSpec>()?.device()?;
-    let evaluation = evaluate_run(&args.run, &args.data, args.sequence, args.frames, &device)?;
+    let model = load_model(&args.run, args.plane.as_deref(), &device)?;
+    let evaluation = evaluate_model(&model, &args.run, &args.data, args.sequence, args.frames)?;
     println!("{}", serde_json::to_string_pretty(&evaluation)?);
     Ok(())
 }
 
-/// Scores the nets of `run` on `sequence` (default: the first test sequence) of the synthetic
-/// dataset at `data`.
-pub fn evaluate_run(
+/// The nets of `run`, with the plane net of `plane` when the run has none.
+pub fn load_model(
     run: &Path,
-    data: &Path,
-    sequence: Option<u32>,
-    max_frames: usize,
+    plane: Option<&Path>,
     device: &burn::tensor::Device,
-) -> anyhow::Result<RunEvaluation> {
-    let model = RunModel::load(run, device)?;
-    evaluate_model(&model, run, data, sequence, max_frames)
+) -> anyhow::Result<RunModel> {
+    let model = RunModel::load(run, device)
+        .with_context(|| format!("loading the nets of {}", run.display()))?;
+    Ok(match plane {
+        Some(plane) if !model.has_plane() => model.with_plane_of(plane)?,
+        _ => model,
+    })
 }
 
-/// Scores `model` (labelled `run` in the result) like [`evaluate_run`].
+/// Scores the nets of `model` (labelled `run` in the result) on `sequence` (default: the
+/// first test sequence) of the synthetic dataset at `data`, at most `max_frames` frames
+/// ([`ALL_FRAMES`]: all).
 pub fn evaluate_model(
     model: &RunModel,
     run: &Path,
@@ -215,7 +222,7 @@ pub fn evaluate_model(
     let stats = scale_factor_stats(&frame_scales).ok();
     let (scale_mean, scale_std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
     let gt_poses = data.join("poses").join(format!("{number:02}.txt"));
-    let odometry = motion::evaluate_motion(model, &seq, count, &gt_poses)?;
+    let odometry = motion::evaluate_motion(model, &seq, count, &gt_poses, &dnet)?;
     Ok(RunEvaluation {
         run: run.to_path_buf(),
         sequence: number,

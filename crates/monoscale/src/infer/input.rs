@@ -1,5 +1,6 @@
-//! What `monoscale infer --input` can read: one image, a folder of images, or a KITTI-layout
-//! sequence folder, each resized to the run's image size with its intrinsics scaled to match.
+//! What `monoscale infer --input` can read: one image, a folder of images, a KITTI-layout
+//! sequence folder or a video (`--features video`), each resized to the run's image size with
+//! its intrinsics scaled to match.
 
 use std::path::{Path, PathBuf};
 
@@ -9,12 +10,14 @@ use monoscale_data::folder::{CAMERA_TOML, open_folder, open_folder_with_camera, 
 use monoscale_data::kitti_odometry::open_kitti_odometry;
 use monoscale_data::resize::{Resolution, resize_rgb8, resized_intrinsics};
 use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
+use monoscale_data::video::is_video;
 use monoscale_geom::Intrinsics;
 
 /// Frames to run the nets on.
 pub enum Input {
-    /// Consecutive frames: depth per frame and a trajectory.
-    Sequence(Sequence),
+    /// Consecutive frames: depth per frame and a trajectory; a video's frames live in the
+    /// temporary folder beside it until the sequence is done.
+    Sequence(Sequence, Option<tempfile::TempDir>),
     /// One image: depth, mask and scale factor only.
     Image {
         /// The file.
@@ -47,6 +50,9 @@ pub fn open_input(
         check: FrameCheck::Header,
         camera_height_m,
     };
+    if path.is_file() && is_video(path) {
+        return open_video(path, camera, &options);
+    }
     if path.is_file() {
         let camera = camera.with_context(|| {
             format!(
@@ -91,7 +97,61 @@ pub fn open_input(
             path.display()
         );
     };
-    Ok(Input::Sequence(seq))
+    Ok(Input::Sequence(seq, None))
+}
+
+/// Without the `video` feature a video is an error that says how to read it.
+#[cfg(not(feature = "video"))]
+fn open_video(
+    path: &Path,
+    _camera: Option<&Path>,
+    _options: &SequenceOptions,
+) -> anyhow::Result<Input> {
+    bail!(
+        "{}: a video, and this monoscale was built without video decoding: build it with \
+         `cargo build --release -p monoscale --features video` (H.264 in MP4/MOV or a raw \
+         .h264 stream; needs a C++ compiler), or extract the frames (e.g. `ffmpeg -i {} \
+         frames/%06d.png`) and give that folder with --camera",
+        path.display(),
+        path.display()
+    )
+}
+
+/// A video's frames, decoded at the nets' size into a temporary folder with the camera
+/// rescaled to match, opened as a sequence.
+#[cfg(feature = "video")]
+fn open_video(
+    path: &Path,
+    camera: Option<&Path>,
+    options: &SequenceOptions,
+) -> anyhow::Result<Input> {
+    let camera = camera.with_context(|| {
+        format!(
+            "{}: a video needs --camera camera.toml (fx fy cx cy at the video's size, \
+             camera_height_m, frame_rate_hz)",
+            path.display()
+        )
+    })?;
+    if let Some(height_m) = options.camera_height_m {
+        check_height(height_m)?;
+    }
+    let cam = read_camera_toml(camera)?;
+    let frames = tempfile::Builder::new()
+        .prefix("monoscale-video-")
+        .tempdir()
+        .context("a temporary folder for the video's frames")?;
+    let got =
+        monoscale_data::video::extract_video_frames(path, &cam, options.resolution, frames.path())?;
+    log::info!(
+        "{}: {} frames of {}x{} at {} Hz",
+        path.display(),
+        got.frames,
+        got.native_size.0,
+        got.native_size.1,
+        got.frame_rate_hz
+    );
+    let seq = open_folder(frames.path(), options)?;
+    Ok(Input::Sequence(seq, Some(frames)))
 }
 
 /// `ROOT` and `NN` of a KITTI sequence folder `ROOT/sequences/NN`; any other layout is an

@@ -13,7 +13,7 @@ use image::RgbImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use monoscale_data::image_buf::ImageF32;
 use monoscale_data::sample::Sequence;
-use monoscale_eval::plot::plot_path;
+use monoscale_eval::plot::{CurvePanel, plot_curves, plot_path};
 use monoscale_eval::{ScaleFactorRow, scale_factor_stats};
 use monoscale_geom::{
     Intrinsics, Pose, Trajectory, write_atomic, write_kitti_poses, write_tum_poses,
@@ -26,7 +26,7 @@ use input::{Input, open_input};
 use outputs::{Extras, FOLDERS, write_frame};
 
 /// Frames per forward pass.
-const BATCH: usize = 8;
+pub const BATCH: usize = 8;
 /// The summary file, written last.
 const SUMMARY: &str = "summary.json";
 /// The file that marks a folder as an infer output, written first.
@@ -79,15 +79,17 @@ struct FrameScale {
 
 /// What `summary.json` says.
 #[derive(Debug, Serialize)]
-struct Summary {
+pub struct Summary {
     run: PathBuf,
     input: PathBuf,
-    frames_written: usize,
+    /// Frames whose outputs were written.
+    pub frames_written: usize,
     skipped: Vec<Skipped>,
     trusted_frames: usize,
     scale_mean_trusted: Option<f64>,
     scale_std_trusted: Option<f64>,
-    trajectory_frames: usize,
+    /// Frames in the composed trajectory.
+    pub trajectory_frames: usize,
     /// Pairs whose motion spans a skipped frame (predicted from the frames on either side).
     gaps: Vec<(usize, usize)>,
 }
@@ -99,11 +101,49 @@ struct Skipped {
     reason: String,
 }
 
+impl InferArgs {
+    /// The arguments for `input` into `out` with no extras (what `bench infer` times).
+    pub fn plain(run: PathBuf, input: PathBuf, out: PathBuf) -> Self {
+        Self {
+            run,
+            input,
+            out,
+            camera: None,
+            camera_height: None,
+            npy: false,
+            ply: false,
+            device: "cpu".into(),
+        }
+    }
+}
+
 /// Runs `monoscale infer`.
 pub fn run(args: InferArgs) -> anyhow::Result<()> {
     let device = args.device.parse::<DeviceSpec>()?.device()?;
     let model = RunModel::load(&args.run, &device)
         .with_context(|| format!("loading the nets of {}", args.run.display()))?;
+    let summary = infer_to_folder(&model, &args)?;
+    for s in &summary.skipped {
+        eprintln!("skipped {}: {}", s.file.display(), s.reason);
+    }
+    println!(
+        "{} frames written to {} ({} skipped); scale factor {} over {} trusted frames; trajectory of {} frames",
+        summary.frames_written,
+        args.out.display(),
+        summary.skipped.len(),
+        match (summary.scale_mean_trusted, summary.scale_std_trusted) {
+            (Some(m), Some(s)) => format!("{m:.3} ± {s:.3}"),
+            _ => "n/a".into(),
+        },
+        summary.trusted_frames,
+        summary.trajectory_frames
+    );
+    Ok(())
+}
+
+/// Everything `monoscale infer` writes, from `model` (labelled `args.run`): each frame's
+/// outputs, the trajectory and `summary.json`, which it returns.
+pub fn infer_to_folder(model: &RunModel, args: &InferArgs) -> anyhow::Result<Summary> {
     let input = open_input(
         &args.input,
         args.camera.as_deref(),
@@ -130,37 +170,22 @@ pub fn run(args: InferArgs) -> anyhow::Result<()> {
                 rgb,
             };
             let scales = predict_frames(
-                &model,
+                model,
                 &[frame],
                 &intrinsics,
                 camera_height_m,
                 &args.out,
                 extras,
             )?;
-            summarise(&args, scales, Vec::new(), 0, Vec::new())?
+            summarise(args, scales, Vec::new(), 0, Vec::new())?
         }
-        Input::Sequence(seq) => infer_sequence(&model, &seq, &args, extras)?,
+        Input::Sequence(seq, _video_frames) => infer_sequence(model, &seq, args, extras)?,
     };
     write_atomic(
         &args.out.join(SUMMARY),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
-    for s in &summary.skipped {
-        eprintln!("skipped {}: {}", s.file.display(), s.reason);
-    }
-    println!(
-        "{} frames written to {} ({} skipped); scale factor {} over {} trusted frames; trajectory of {} frames",
-        summary.frames_written,
-        args.out.display(),
-        summary.skipped.len(),
-        match (summary.scale_mean_trusted, summary.scale_std_trusted) {
-            (Some(m), Some(s)) => format!("{m:.3} ± {s:.3}"),
-            _ => "n/a".into(),
-        },
-        summary.trusted_frames,
-        summary.trajectory_frames
-    );
-    Ok(())
+    Ok(summary)
 }
 
 /// A decoded frame and the name its outputs take.
@@ -339,6 +364,9 @@ fn summarise(
     let stats = scale_factor_stats(&trusted).ok();
     let (mean, std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
     write_scale_csv(&args.out.join("scale.csv"), &scales)?;
+    if scales.len() > 1 {
+        plot_scale_evidence(&scales, &args.out)?;
+    }
     Ok(Summary {
         run: args.run.clone(),
         input: args.input.clone(),
@@ -350,6 +378,56 @@ fn summarise(
         trajectory_frames,
         gaps,
     })
+}
+
+/// `scale.{png,svg}`: the scale factor over frames (all, and the trusted ones) beside the
+/// evidence behind it, so that a person sees where the ground was too small, the fit poor or
+/// the plane tilted.
+fn plot_scale_evidence(rows: &[FrameScale], out: &Path) -> anyhow::Result<()> {
+    let series = |value: &dyn Fn(&FrameScale) -> Option<f64>,
+                  keep: &dyn Fn(&FrameScale) -> bool| {
+        rows.iter()
+            .filter(|r| keep(r))
+            .filter_map(|r| value(r).map(|v| (r.frame as f64, v)))
+            .collect::<Vec<_>>()
+    };
+    let all = |_: &FrameScale| true;
+    let panel = |y_desc: &str, lines: Vec<(String, Vec<(f64, f64)>)>| CurvePanel {
+        y_desc: y_desc.into(),
+        lines,
+    };
+    let panels = vec![
+        panel(
+            "scale factor s = h / ĥ",
+            vec![
+                ("every frame".into(), series(&|r| r.scale_factor, &all)),
+                (
+                    "trusted".into(),
+                    series(&|r| r.scale_factor, &|r| r.trusted),
+                ),
+            ],
+        ),
+        panel(
+            "ground share of the image",
+            vec![("mask weight".into(), series(&|r| r.ground_fraction, &all))],
+        ),
+        panel(
+            "plane fit relative residual",
+            vec![("residual".into(), series(&|r| r.relative_residual, &all))],
+        ),
+        panel(
+            "plane tilt from level (deg)",
+            vec![("tilt".into(), series(&|r| r.tilt_deg, &all))],
+        ),
+    ];
+    plot_curves(
+        "Scale factor per frame and its evidence",
+        "frame",
+        panels,
+        out,
+        "scale",
+    )?;
+    Ok(())
 }
 
 /// `scale.csv`: one row per frame.
@@ -384,7 +462,8 @@ fn prepare_output(out: &Path) -> anyhow::Result<()> {
                 .and_then(|n| n.to_str())
                 .unwrap_or_default();
             let ours = FOLDERS.contains(&name)
-                || [SUMMARY, "scale.csv"].contains(&name)
+                || name == SUMMARY
+                || name.starts_with("scale")
                 || name.starts_with("trajectory");
             let removed = if !ours {
                 Ok(())

@@ -46,3 +46,29 @@ pub fn success_of(out: Output) -> Vec<u8> {
 pub fn json_of(out: Output) -> serde_json::Value {
     serde_json::from_slice(&success_of(out)).expect("one JSON object")
 }
+
+/// The committed demo models (`models/demo`: the stage-1 and stage-2 runs).
+pub fn demo_models() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo")
+}
+
+/// Renders a synthetic world of `sequences` × `frames` at the committed models' size
+/// (96×320, seed 0) into `dir/world`; returns its path.
+pub fn demo_size_world(dir: &Path, sequences: usize, frames: usize) -> std::path::PathBuf {
+    let world = dir.join("world");
+    let (sequences, frames) = (sequences.to_string(), frames.to_string());
+    success_of(monoscale(&[
+        "synth",
+        "--out",
+        path_str(&world),
+        "--sequences",
+        &sequences,
+        "--frames",
+        &frames,
+        "--height",
+        "96",
+        "--width",
+        "320",
+    ]));
+    world
+}
