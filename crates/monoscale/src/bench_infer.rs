@@ -184,7 +184,7 @@ fn time_nets(
     size: (usize, usize),
     end_to_end_s: f64,
 ) -> anyhow::Result<Times> {
-    let (_, seq) = open_sequence(world, size, Some(0))?;
+    let seq = open_sequence(world, size, Some(0))?.sequence;
     let images: Vec<ImageF32> = (0..seq.frames.len())
         .map(|p| Ok(ImageF32::from_rgb8(&seq.load_frame(p)?)))
         .collect::<anyhow::Result<_>>()?;

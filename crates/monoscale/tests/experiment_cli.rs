@@ -291,6 +291,65 @@ fn each_table_has_the_papers_shape_and_the_evaluators_numbers() {
     assert!(half[2].as_f64().unwrap() < 1e-6, "{half:?}");
 }
 
+/// Copies the folder `from` into `to`, recursively.
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let target = to.join(path.file_name().unwrap());
+        if path.is_dir() {
+            copy_dir(&path, &target);
+        } else {
+            std::fs::copy(&path, &target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_kitti_odometry_root_gives_the_tables_its_poses_allow() {
+    let s = setup();
+    // The world's images, calibration, times and poses without world.toml, depth or road:
+    // what a KITTI odometry download holds.
+    let kitti = s.world.parent().unwrap().join("kitti");
+    copy_dir(&s.world.join("sequences"), &kitti.join("sequences"));
+    copy_dir(&s.world.join("poses"), &kitti.join("poses"));
+    let kitti_s = Setup {
+        _dir: tempfile::tempdir().unwrap(),
+        world: kitti.clone(),
+        runs: s.runs.clone(),
+        plane: s.plane.clone(),
+    };
+    let err = failure_of(experiment(&kitti_s, "scale-factor", &[]));
+    assert!(err.contains("give --sequences"), "{err}");
+    let table = json_of(experiment(&kitti_s, "scale-factor", &["--sequences", "2"]));
+    assert!(
+        table["protocol"]
+            .as_str()
+            .unwrap()
+            .starts_with("KITTI odometry")
+    );
+    let e = json_of(monoscale(&[
+        "eval",
+        "run",
+        "--run",
+        path_str(&demo_models().join("depth-pose")),
+        "--plane",
+        &s.plane,
+        "--data",
+        path_str(&kitti),
+        "--sequence",
+        "2",
+    ]));
+    assert!(e["scale_mean"].is_number(), "{e}");
+    assert!(e["depth_none"].is_null() && e["plane_iou"].is_null(), "{e}");
+    assert_cell(&table, "unscaled", "02 s mean", &e["scale_mean"]);
+    // The same frames and nets give the same factor as on the synthetic world.
+    let synthetic = evaluation(&s, "depth-pose", "2");
+    assert_eq!(e["scale_mean"], synthetic["scale_mean"]);
+    let table = json_of(experiment(&kitti_s, "depth", &["--sequences", "2"]));
+    assert_cell(&table, "unscaled, no scaling", "abs_rel", &Value::Null);
+}
+
 #[test]
 fn bad_requests_are_clear_errors() {
     let s = setup();

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use super::UnscaledRuns;
 use super::plan::DemoPlan;
-use super::report::Check;
+use super::report::{Check, exact_depth_scores};
 use super::stages::train_scaled;
 use crate::eval_run::{ALL_FRAMES, RunEvaluation, evaluate_model};
 
@@ -37,14 +37,15 @@ pub struct AblationRow {
 }
 
 impl AblationRow {
-    fn new(scale_losses: &str, e: &RunEvaluation) -> Self {
-        Self {
+    fn new(scale_losses: &str, e: &RunEvaluation) -> anyhow::Result<Self> {
+        let (none, _, gt_over_pred_median) = exact_depth_scores(e)?;
+        Ok(Self {
             scale_losses: scale_losses.into(),
             scale_mean: e.scale_mean,
             scale_std: e.scale_std,
-            abs_rel: e.depth_none.metrics.abs_rel,
-            gt_over_pred_median: e.gt_over_pred_median,
-        }
+            abs_rel: none.metrics.abs_rel,
+            gt_over_pred_median,
+        })
     }
 
     /// How far the scale factor is from 1 (infinite when there is none).
@@ -63,7 +64,7 @@ pub fn run(
     paper: (&Path, &RunEvaluation),
     (device, train_device): (&Device, &Device),
 ) -> anyhow::Result<Vec<AblationRow>> {
-    let mut rows = vec![AblationRow::new(CHOICES[0], paper.1)];
+    let mut rows = vec![AblationRow::new(CHOICES[0], paper.1)?];
     for choice in &CHOICES[1..] {
         let run = out.join("ablation").join(choice.replace(',', "-"));
         eprintln!("ablation: stage 3 with --scale-losses {choice}");
@@ -78,7 +79,7 @@ pub fn run(
         let model = RunModel::load(&run, device)?;
         let e = evaluate_model(&model, &run, world, None, ALL_FRAMES)
             .with_context(|| format!("scoring the ablation run {}", run.display()))?;
-        rows.push(AblationRow::new(choice, &e));
+        rows.push(AblationRow::new(choice, &e)?);
     }
     Ok(rows)
 }

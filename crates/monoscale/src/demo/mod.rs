@@ -129,8 +129,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let report = DemoReport::new(
         &plan,
         records,
-        ModelReport::from_evaluation(&unscaled),
-        ModelReport::from_evaluation(&scaled),
+        ModelReport::from_evaluation(&unscaled)?,
+        ModelReport::from_evaluation(&scaled)?,
         ablation,
         figures,
         started.elapsed().as_secs_f64(),

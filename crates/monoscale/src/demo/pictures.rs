@@ -108,7 +108,7 @@ fn draw_frame(
     scaled_model: &RunModel,
 ) -> anyhow::Result<usize> {
     let (h, w) = scaled_model.size();
-    let (_, seq) = open_sequence(world, (h, w), None)?;
+    let seq = open_sequence(world, (h, w), None)?.sequence;
     let frame = seq
         .frames
         .get(position)

@@ -79,18 +79,19 @@ pub struct ModelReport {
 }
 
 impl ModelReport {
-    /// The report of one `eval run` result.
-    pub fn from_evaluation(e: &RunEvaluation) -> Self {
-        Self {
+    /// The report of one `eval run` result on the synthetic world (which has exact depth).
+    pub fn from_evaluation(e: &RunEvaluation) -> anyhow::Result<Self> {
+        let (none, median, gt_over_pred_median) = exact_depth_scores(e)?;
+        Ok(Self {
             scale_mean: e.scale_mean,
             scale_std: e.scale_std,
             plane_iou: e.plane_iou,
             depth: DepthSummary {
-                abs_rel: e.depth_none.metrics.abs_rel,
-                gt_over_pred_median: e.gt_over_pred_median,
-                none: e.depth_none.clone(),
+                abs_rel: none.metrics.abs_rel,
+                gt_over_pred_median,
+                none: none.clone(),
                 camera_height: e.depth_camera_height.clone(),
-                median: e.depth_median.clone(),
+                median: median.clone(),
                 dnet: e.depth_dnet.clone(),
                 ransac: e.depth_ransac.clone(),
             },
@@ -102,7 +103,20 @@ impl ModelReport {
                 unaligned: o.unaligned.clone(),
                 scale_aligned: o.scale_aligned.clone(),
             }),
-        }
+        })
+    }
+}
+
+/// The depth with no scaling, median-scaled, and the median ratio of an evaluation on data
+/// with exact depth; an error for data without it.
+pub fn exact_depth_scores(e: &RunEvaluation) -> anyhow::Result<(&DepthReport, &DepthReport, f64)> {
+    match (&e.depth_none, &e.depth_median, e.gt_over_pred_median) {
+        (Some(none), Some(median), Some(ratio)) => Ok((none, median, ratio)),
+        _ => anyhow::bail!(
+            "{}: sequence {:02} was scored without exact depth",
+            e.run.display(),
+            e.sequence
+        ),
     }
 }
 

@@ -1,7 +1,10 @@
-//! `monoscale eval run`: a training run's nets alone on a sequence of the synthetic world,
-//! scored against its exact ground truth: depth with no scaling, with the camera-height scale
-//! factor and with median scaling; the plane mask's IoU with the exact road; the scale factor's
-//! mean and spread; the egomotion net's odometry with and without scale alignment.
+//! `monoscale eval run`: a training run's nets alone on a sequence of the synthetic world or of
+//! a KITTI odometry dataset, scored against its ground truth: depth with no scaling, with the
+//! camera-height scale factor and with median scaling (where the data has exact depth: the
+//! synthetic world); the plane mask's IoU with the exact road (synthetic); the scale factor's
+//! mean and spread; the egomotion net's odometry with and without scale alignment (where the
+//! data has poses), over segments sized for the data (KITTI's 100–800 m, or a fifth of that
+//! for the synthetic world's short drives).
 
 mod motion;
 
@@ -11,12 +14,13 @@ use anyhow::{Context as _, bail};
 use clap::Args;
 use monoscale_data::depth::read_depth_png;
 use monoscale_data::image_buf::ImageF32;
+use monoscale_data::kitti_odometry::open_kitti_odometry;
 use monoscale_data::resize::Resolution;
 use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
 use monoscale_data::synth::{DatasetManifest, open_synthetic};
 use monoscale_eval::{
-    DepthMap, DepthOptions, DepthReport, DepthScaling, ScaleFactorRow, evaluate_depth_maps,
-    scale_factor_stats,
+    DepthMap, DepthOptions, DepthReport, DepthScaling, KITTI_SEGMENT_LENGTHS_M, ScaleFactorRow,
+    evaluate_depth_maps, scale_factor_stats,
 };
 use monoscale_geom::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 use monoscale_learn::device::DeviceSpec;
@@ -38,13 +42,15 @@ pub struct RunArgs {
     /// The training run folder.
     #[arg(long)]
     run: PathBuf,
-    /// A synthetic dataset written by `monoscale synth` at the run's image size.
+    /// A synthetic world written by `monoscale synth` at the run's image size, or a KITTI
+    /// odometry root (`sequences/NN`, `poses/NN.txt`).
     #[arg(long)]
     data: PathBuf,
     /// The plane net to use when the run has none (a stage-1 run takes its stage-2 run's).
     #[arg(long)]
     plane: Option<PathBuf>,
-    /// The sequence number (default: the dataset's first test sequence).
+    /// The sequence number (default: the synthetic world's first test sequence; KITTI needs
+    /// one).
     #[arg(long)]
     sequence: Option<u32>,
     /// Score at most this many frames (0: all).
@@ -64,8 +70,8 @@ pub struct RunEvaluation {
     pub sequence: u32,
     /// Frames scored.
     pub frames: usize,
-    /// Depth as predicted, metres.
-    pub depth_none: DepthReport,
+    /// Depth as predicted, metres (data with exact depth).
+    pub depth_none: Option<DepthReport>,
     /// Depth times each frame's camera-height scale factor (runs with a plane net).
     pub depth_camera_height: Option<DepthReport>,
     /// Depth rescaled by DNet's test-time rule (level normals below the camera, median
@@ -75,12 +81,13 @@ pub struct RunEvaluation {
     /// where it found one.
     pub depth_ransac: Option<DepthReport>,
     /// Depth median-scaled per frame (the up-to-scale quality).
-    pub depth_median: DepthReport,
+    pub depth_median: Option<DepthReport>,
     /// Mean over frames of `median(exact) / median(predicted)`: 1 for metric depth.
-    pub gt_over_pred_median: f64,
+    pub gt_over_pred_median: Option<f64>,
     /// Frames whose plane fit found a plane (the scale factor is averaged over these).
     pub scale_valid_frames: usize,
-    /// Intersection over union of `mask > 0.5` with the exact road, pooled over frames.
+    /// Intersection over union of `mask > 0.5` with the exact road, pooled over frames (data
+    /// with road masks).
     pub plane_iou: Option<f64>,
     /// Mean of the per-frame scale factors `s = h_known / ĥ`.
     pub scale_mean: Option<f64>,
@@ -89,7 +96,8 @@ pub struct RunEvaluation {
     /// The scale factor of every frame whose plane fit found a plane.
     #[serde(skip)]
     pub frame_scales: Vec<ScaleFactorRow>,
-    /// The egomotion net's odometry over the scored frames (runs with an egomotion net).
+    /// The egomotion net's odometry over the scored frames (runs with an egomotion net, data
+    /// with poses).
     pub odometry: Option<MotionEvaluation>,
 }
 
@@ -127,12 +135,25 @@ pub fn evaluate_model(
     max_frames: usize,
 ) -> anyhow::Result<RunEvaluation> {
     let (h, w) = model.size();
-    let (number, seq) = open_sequence(data, (h, w), sequence)?;
+    let opened = open_sequence(data, (h, w), sequence)?;
+    let (number, seq) = (opened.number, &opened.sequence);
     let count = match max_frames {
         0 => seq.frames.len(),
         n => n.min(seq.frames.len()),
     };
+    let with_depth = seq.frames[..count]
+        .iter()
+        .filter(|f| f.depth_path.is_some())
+        .count();
+    if with_depth != 0 && with_depth != count {
+        bail!(
+            "{}: sequence {number:02} has exact depth for {with_depth} of {count} frames: all \
+             or none",
+            data.display()
+        );
+    }
     let ground_dir = data.join("ground").join(format!("{number:02}"));
+    let with_ground = ground_dir.is_dir();
     let (mut pairs, mut factors) = (Vec::with_capacity(count), Vec::new());
     let (mut dnet, mut ransac) = (Vec::with_capacity(count), Vec::with_capacity(count));
     let mut frame_scales = Vec::new();
@@ -147,12 +168,6 @@ pub fn evaluate_model(
         let predictions = model.predict(&refs, &seq.intrinsics, seq.camera_height_m)?;
         for (&p, prediction) in positions.iter().zip(predictions) {
             let frame = &seq.frames[p];
-            let depth_path = frame
-                .depth_path
-                .as_ref()
-                .with_context(|| format!("frame {}: no exact depth in the dataset", frame.index))?;
-            let exact = read_depth_png(depth_path)?;
-            let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
             let known = seq.camera_height_m;
             dnet.push(
                 dnet_camera_height(
@@ -174,7 +189,11 @@ pub fn evaluate_model(
                 .ok()
                 .map(|fit| known / fit.height_m),
             );
-            pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
+            if let Some(depth_path) = &frame.depth_path {
+                let exact = read_depth_png(depth_path)?;
+                let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
+                pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
+            }
             if let Some(s) = prediction.scale_factor {
                 factors.push(s);
                 frame_scales.push(ScaleFactorRow {
@@ -183,7 +202,7 @@ pub fn evaluate_model(
                     scale_factor: s,
                 });
             }
-            if let Some(mask) = &prediction.plane_mask {
+            if let Some(mask) = prediction.plane_mask.as_ref().filter(|_| with_ground) {
                 let ground_path = ground_dir.join(format!("{:06}.png", frame.index));
                 let ground = ground_mask(&ground_path)?;
                 if ground.len() != mask.len() {
@@ -206,10 +225,16 @@ pub fn evaluate_model(
         garg_crop: false,
         ..DepthOptions::default()
     };
-    let depth_none = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::None))?;
-    let depth_median = evaluate_depth_maps(&pairs, &depth_options(DepthScaling::Median))?;
+    let scored = |scaling| -> anyhow::Result<Option<DepthReport>> {
+        match pairs.is_empty() {
+            true => Ok(None),
+            false => Ok(Some(evaluate_depth_maps(&pairs, &depth_options(scaling))?)),
+        }
+    };
+    let depth_none = scored(DepthScaling::None)?;
+    let depth_median = scored(DepthScaling::Median)?;
     // Camera-height scaling needs a factor for every frame.
-    let depth_camera_height = if !factors.is_empty() && factors.len() == pairs.len() {
+    let depth_camera_height = if !pairs.is_empty() && factors.len() == pairs.len() {
         Some(evaluate_depth_maps(
             &pairs,
             &depth_options(DepthScaling::Given(factors.clone())),
@@ -222,12 +247,15 @@ pub fn evaluate_model(
     let stats = scale_factor_stats(&frame_scales).ok();
     let (scale_mean, scale_std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
     let gt_poses = data.join("poses").join(format!("{number:02}.txt"));
-    let odometry = motion::evaluate_motion(model, &seq, count, &gt_poses, &dnet)?;
+    let odometry = match gt_poses.is_file() {
+        true => motion::evaluate_motion(model, seq, count, &gt_poses, &dnet, &opened.segments_m)?,
+        false => None,
+    };
     Ok(RunEvaluation {
         run: run.to_path_buf(),
         sequence: number,
-        frames: pairs.len(),
-        gt_over_pred_median: depth_median.scale_factor_mean,
+        frames: count,
+        gt_over_pred_median: depth_median.as_ref().map(|d| d.scale_factor_mean),
         scale_valid_frames: factors.len(),
         depth_none,
         depth_camera_height,
@@ -242,14 +270,54 @@ pub fn evaluate_model(
     })
 }
 
-/// Opens `sequence` (default: the first test sequence) of the synthetic dataset at `data`,
-/// checking that it was rendered at the nets' `(height, width)`; returns its number too.
+/// A sequence opened for scoring, with what its data implies for the odometry.
+pub struct OpenedSequence {
+    /// Its number.
+    pub number: u32,
+    /// Its frames at the nets' size.
+    pub sequence: Sequence,
+    /// The segment lengths its odometry is scored over, metres.
+    pub segments_m: Vec<f64>,
+}
+
+/// Opens `sequence` of the dataset at `data` at the nets' `(height, width)`: a synthetic world
+/// (its `world.toml` must say that size; the default sequence is its first test sequence) or
+/// a KITTI odometry root (`sequences/NN`; the sequence must be given).
 pub fn open_sequence(
     data: &Path,
     (h, w): (usize, usize),
     sequence: Option<u32>,
-) -> anyhow::Result<(u32, Sequence)> {
+) -> anyhow::Result<OpenedSequence> {
+    let options = SequenceOptions {
+        resolution: Resolution {
+            width: w as u32,
+            height: h as u32,
+        },
+        skip_bad_frames: false,
+        check: FrameCheck::Header,
+        camera_height_m: None,
+    };
     let manifest_path = data.join("world.toml");
+    if !manifest_path.is_file() {
+        if !data.join("sequences").is_dir() {
+            bail!(
+                "{}: neither a synthetic world (world.toml) nor a KITTI odometry root \
+                 (sequences/NN)",
+                data.display()
+            );
+        }
+        let number = sequence.with_context(|| {
+            format!(
+                "{}: a KITTI odometry root: give the sequence",
+                data.display()
+            )
+        })?;
+        return Ok(OpenedSequence {
+            number,
+            sequence: open_kitti_odometry(data, number, 2, &options)?,
+            segments_m: KITTI_SEGMENT_LENGTHS_M.to_vec(),
+        });
+    }
     let manifest = DatasetManifest::read(&manifest_path)?;
     if (
         manifest.world.height as usize,
@@ -273,17 +341,11 @@ pub fn open_sequence(
             .parse()
             .context("test sequence name")?,
     };
-    let options = SequenceOptions {
-        resolution: Resolution {
-            width: w as u32,
-            height: h as u32,
-        },
-        skip_bad_frames: false,
-        check: FrameCheck::Header,
-        camera_height_m: None,
-    };
-    let seq = open_synthetic(data, number, 2, &options)?;
-    Ok((number, seq))
+    Ok(OpenedSequence {
+        number,
+        sequence: open_synthetic(data, number, 2, &options)?,
+        segments_m: SEGMENT_LENGTHS_M.to_vec(),
+    })
 }
 
 /// Depth scores with each frame's factor, over the frames that have one (`None` when none

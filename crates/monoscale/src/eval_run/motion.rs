@@ -51,14 +51,15 @@ pub struct MotionEvaluation {
 }
 
 /// Composes the egomotion net's motion between frames `0..count` of `seq` and scores it
-/// against the KITTI pose file `gt_path`; `dnet_scales` holds DNet's factor of each of those
-/// frames. `None` when the run has no egomotion net.
+/// against the KITTI pose file `gt_path` over segments of `segments_m`; `dnet_scales` holds
+/// DNet's factor of each of those frames. `None` when the run has no egomotion net.
 pub fn evaluate_motion(
     model: &RunModel,
     seq: &Sequence,
     count: usize,
     gt_path: &Path,
     dnet_scales: &[Option<f64>],
+    segments_m: &[f64],
 ) -> anyhow::Result<Option<MotionEvaluation>> {
     let frames = unbroken_frames(seq, count)?;
     let positions: Vec<usize> = (0..count).collect();
@@ -72,7 +73,14 @@ pub fn evaluate_motion(
         trajectory
     };
     let score = |trajectory: &Trajectory, alignment| {
-        score_trajectory(&gt, gt_path, trajectory, "the predicted motion", alignment)
+        score_trajectory(
+            &gt,
+            gt_path,
+            trajectory,
+            "the predicted motion",
+            alignment,
+            segments_m,
+        )
     };
     let trajectory = indexed(compose_motions(&motions));
     let unaligned = score(&trajectory, Alignment::None)?;
@@ -85,7 +93,7 @@ pub fn evaluate_motion(
     };
     Ok(Some(MotionEvaluation {
         protocol: Protocol::Kitti,
-        segment_lengths_m: SEGMENT_LENGTHS_M.to_vec(),
+        segment_lengths_m: segments_m.to_vec(),
         unaligned: unaligned.report,
         scale_aligned: aligned.report,
         gt_orientation: gt_orientation.report,
@@ -97,20 +105,21 @@ pub fn evaluate_motion(
 }
 
 /// Scores `trajectory` (named `name` in errors; rows matched to the truth by their frame
-/// indices) against the ground truth `gt` read from `gt_path`, under the KITTI protocol at
-/// [`SEGMENT_LENGTHS_M`].
+/// indices) against the ground truth `gt` read from `gt_path`, under the KITTI protocol over
+/// segments of `segments_m`.
 pub fn score_trajectory(
     gt: &Trajectory,
     gt_path: &Path,
     trajectory: &Trajectory,
     name: &str,
     alignment: Alignment,
+    segments_m: &[f64],
 ) -> anyhow::Result<OdometryEvaluation> {
     let matched = match_frames(gt, trajectory, gt_path, Path::new(name))?;
     let options = OdometryOptions {
         protocol: Protocol::Kitti,
         alignment,
-        segment_lengths_m: SEGMENT_LENGTHS_M.to_vec(),
+        segment_lengths_m: segments_m.to_vec(),
     };
     Ok(evaluate_odometry(matched, &options)?)
 }

@@ -1,10 +1,12 @@
 //! `monoscale experiment`: the paper's Tables I–V in one command each, from training runs
-//! scored with their nets alone on a synthetic world (docs/architecture.md, "Experiments").
+//! scored with their nets alone on a synthetic world or a KITTI odometry root
+//! (docs/architecture.md, "Experiments").
 //!
 //! Every number comes from the evaluator `monoscale eval run` uses ([`evaluate_model`]), one
 //! evaluation per run and sequence; the tables only arrange them in the paper's rows and
 //! columns and print them as markdown (or JSON), and `--out` writes markdown, CSV and JSON.
 
+mod data;
 mod tables;
 
 use std::collections::BTreeMap;
@@ -13,12 +15,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use monoscale_data::synth::DatasetManifest;
 use monoscale_eval::{Alignment, ResultTable};
 use monoscale_geom::{Trajectory, read_kitti_poses, read_tum_poses, write_atomic};
 use monoscale_learn::device::DeviceSpec;
 
 use crate::eval_run::{RunEvaluation, evaluate_model, load_model, score_trajectory};
+use data::ExperimentData;
 use tables::ExternalScore;
 
 /// Which of the paper's tables to make.
@@ -62,7 +64,8 @@ pub struct ExperimentArgs {
     #[arg(value_enum)]
     experiment: Experiment,
     /// A synthetic world written by `monoscale synth` (or `monoscale demo`) at the runs'
-    /// image size: it has the exact depth, road and poses the tables score against.
+    /// image size (exact depth, road and poses), or a KITTI odometry root (poses: Tables I
+    /// and IV; the depth and mask cells stay empty).
     #[arg(long)]
     data: PathBuf,
     /// A run to score, as `RUN` or `LABEL=RUN` (repeat for each row; the label defaults to
@@ -80,8 +83,8 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 0)]
     frames: usize,
     /// For `vo`: an outside trajectory as `LABEL=SEQUENCE:FILE` (KITTI poses, 12 or 13
-    /// columns, or TUM with timestamps in seconds from the sequence's first frame); scored
-    /// after a least-squares scale alignment, as the paper scores monocular ORB-SLAM2.
+    /// columns, or TUM with the timestamps of the sequence's `times.txt`); scored after a
+    /// least-squares scale alignment, as the paper scores monocular ORB-SLAM2.
     #[arg(long = "trajectory")]
     trajectories: Vec<String>,
     /// Also write the table as `<experiment>.md`, `.csv` and `.json` into this folder.
@@ -153,16 +156,12 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     if !args.trajectories.is_empty() && args.experiment != Experiment::Vo {
         bail!("--trajectory rows belong to the vo table (Table IV)");
     }
-    let manifest_path = args.data.join("world.toml");
-    let manifest = DatasetManifest::read(&manifest_path)?;
-    let sequences = chosen_sequences(args.experiment, &args.sequences, &manifest)?;
+    let data = ExperimentData::open(&args.data)?;
+    let sequences = chosen_sequences(args.experiment, &args.sequences, &data)?;
     let externals = args
         .trajectories
         .iter()
-        .map(|t| {
-            let external = read_external(t, manifest.world.frame_rate_hz)?;
-            score_external(&external, &args.data, &sequences)
-        })
+        .map(|t| score_external(&read_external(t, &data)?, &data, &sequences))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let device = args.device.parse::<DeviceSpec>()?.device()?;
     let scored = score_runs(
@@ -174,25 +173,14 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         args.experiment,
         &device,
     )?;
-    let frames = match args.frames {
-        0 => "every frame".to_string(),
-        n => format!("the first {n} frames"),
-    };
-    let protocol = format!(
-        "Synthetic world {} ({}x{}, camera height {} m), {frames} of sequence{} {}; nets \
-         alone, scored against the exact depth, road and poses.",
-        args.data.display(),
-        manifest.world.width,
-        manifest.world.height,
-        manifest.world.camera_height_m,
-        if sequences.len() == 1 { "" } else { "s" },
-        sequences
-            .iter()
-            .map(|s| format!("{s:02}"))
-            .collect::<Vec<_>>()
-            .join(", "),
-    );
-    let table = tables::make(args.experiment, &scored, &sequences, &externals, &protocol)?;
+    let table = tables::make(
+        args.experiment,
+        &scored,
+        &sequences,
+        &externals,
+        data.segments_m(),
+        &data.describe(args.frames, &sequences),
+    )?;
     if let Some(out) = &args.out {
         write_table(out, args.experiment.name(), &table)?;
     }
@@ -209,23 +197,19 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
 fn chosen_sequences(
     experiment: Experiment,
     given: &[u32],
-    manifest: &DatasetManifest,
+    data: &ExperimentData,
 ) -> anyhow::Result<Vec<u32>> {
     let sequences = if given.is_empty() {
-        manifest
-            .split
-            .test
-            .iter()
-            .map(|s| {
-                s.parse::<u32>()
-                    .with_context(|| format!("the world's test sequence name {s:?}"))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?
+        data.default_sequences()?
     } else {
         given.to_vec()
     };
     if sequences.is_empty() {
-        bail!("the world has no test sequence: give --sequences");
+        bail!(
+            "{}: no default sequences (a KITTI root, or a world without a test split): give \
+             --sequences",
+            data.path().display()
+        );
     }
     if !experiment.per_sequence() && sequences.len() != 1 {
         bail!(
@@ -284,8 +268,9 @@ fn score_runs(
 }
 
 /// Parses `LABEL=SEQUENCE:FILE` and reads the file (KITTI or TUM, told apart by the column
-/// count of its first pose line); TUM timestamps become frame indices at `frame_rate_hz`.
-fn read_external(text: &str, frame_rate_hz: f64) -> anyhow::Result<ExternalTrajectory> {
+/// count of its first pose line); TUM timestamps become the frames of the sequence's
+/// `times.txt` they fall on.
+fn read_external(text: &str, data: &ExperimentData) -> anyhow::Result<ExternalTrajectory> {
     let expected = "expected LABEL=SEQUENCE:FILE, e.g. orb-slam2=05:orb05.txt";
     let (label, rest) = text
         .split_once('=')
@@ -310,7 +295,18 @@ fn read_external(text: &str, frame_rate_hz: f64) -> anyhow::Result<ExternalTraje
         .map(|l| l.split_whitespace().count())
         .with_context(|| format!("{}: no poses in the file", path.display()))?;
     let trajectory = match columns {
-        8 => with_frames_from_timestamps(read_tum_poses(&path)?, frame_rate_hz, &path)?,
+        8 => {
+            let mut trajectory = read_tum_poses(&path)?;
+            let times = trajectory
+                .timestamps_s
+                .as_ref()
+                .with_context(|| format!("{}: a TUM file without timestamps", path.display()))?;
+            let frames = data
+                .frames_of_timestamps(sequence, times)
+                .with_context(|| format!("matching {} to its frames", path.display()))?;
+            trajectory.frame_indices = Some(frames);
+            trajectory
+        }
         _ => read_kitti_poses(&path)?,
     };
     Ok(ExternalTrajectory {
@@ -325,7 +321,7 @@ fn read_external(text: &str, frame_rate_hz: f64) -> anyhow::Result<ExternalTraje
 /// least-squares scale alignment.
 fn score_external(
     external: &ExternalTrajectory,
-    data: &Path,
+    data: &ExperimentData,
     sequences: &[u32],
 ) -> anyhow::Result<ExternalScore> {
     if !sequences.contains(&external.sequence) {
@@ -336,48 +332,24 @@ fn score_external(
         );
     }
     let gt_path = data
+        .path()
         .join("poses")
         .join(format!("{:02}.txt", external.sequence));
     let gt = read_kitti_poses(&gt_path)?;
     let name = external.path.display().to_string();
-    let scored = score_trajectory(&gt, &gt_path, &external.trajectory, &name, Alignment::Scale)?;
+    let scored = score_trajectory(
+        &gt,
+        &gt_path,
+        &external.trajectory,
+        &name,
+        Alignment::Scale,
+        data.segments_m(),
+    )?;
     Ok(ExternalScore {
         label: external.label.clone(),
         sequence: external.sequence,
         report: scored.report,
     })
-}
-
-/// Gives a TUM trajectory the frame index `round(t · rate)` of each timestamp `t`.
-fn with_frames_from_timestamps(
-    mut trajectory: Trajectory,
-    frame_rate_hz: f64,
-    path: &Path,
-) -> anyhow::Result<Trajectory> {
-    if !(frame_rate_hz.is_finite() && frame_rate_hz > 0.0) {
-        bail!("the world's frame rate {frame_rate_hz} Hz is not positive");
-    }
-    let times = trajectory
-        .timestamps_s
-        .as_ref()
-        .with_context(|| format!("{}: a TUM file without timestamps", path.display()))?;
-    let frames = times
-        .iter()
-        .enumerate()
-        .map(|(row, &t)| {
-            let frame = (t * frame_rate_hz).round();
-            if !(frame.is_finite() && frame >= 0.0) {
-                bail!(
-                    "{}: row {}: timestamp {t} s is before the sequence's first frame",
-                    path.display(),
-                    row + 1
-                );
-            }
-            Ok(frame as usize)
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    trajectory.frame_indices = Some(frames);
-    Ok(trajectory)
 }
 
 /// Writes `<name>.md`, `.csv` and `.json` into `out`, each atomically.
@@ -418,18 +390,30 @@ mod tests {
     #[test]
     fn external_trajectories_name_what_is_wrong() {
         let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("sequences/05");
+        std::fs::create_dir_all(&seq).unwrap();
+        std::fs::write(seq.join("times.txt"), "0.0\n0.1036\n0.2072\n").unwrap();
+        let data = ExperimentData::open(dir.path()).unwrap();
         let tum = dir.path().join("orb.tum");
-        std::fs::write(&tum, "0.0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n").unwrap();
+        std::fs::write(&tum, "0.0 0 0 0 0 0 0 1\n0.2072 0 0 1 0 0 0 1\n").unwrap();
         let spec = format!("orb=5:{}", tum.display());
-        let t = read_external(&spec, 10.0).unwrap();
+        let t = read_external(&spec, &data).unwrap();
         assert_eq!((t.label.as_str(), t.sequence), ("orb", 5));
-        assert_eq!(t.trajectory.frame_indices, Some(vec![0, 1]));
-        let err = read_external("orb:5", 10.0).unwrap_err().to_string();
+        assert_eq!(t.trajectory.frame_indices, Some(vec![0, 2]));
+        std::fs::write(&tum, "0.0 0 0 0 0 0 0 1\n5.0 0 0 1 0 0 0 1\n").unwrap();
+        let err = format!("{:#}", read_external(&spec, &data).unwrap_err());
+        assert!(
+            err.contains("timestamp 5 s is not a frame of sequence 05"),
+            "{err}"
+        );
+        let err = read_external("orb:5", &data).unwrap_err().to_string();
         assert!(err.contains("LABEL=SEQUENCE:FILE"), "{err}");
-        let err = read_external("orb=x5:f.txt", 10.0).unwrap_err().to_string();
+        let err = read_external("orb=x5:f.txt", &data)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("\"x5\" is not a number"), "{err}");
         let missing = dir.path().join("none.txt");
-        let err = read_external(&format!("orb=5:{}", missing.display()), 10.0)
+        let err = read_external(&format!("orb=5:{}", missing.display()), &data)
             .unwrap_err()
             .to_string();
         assert!(err.contains("none.txt"), "{err}");

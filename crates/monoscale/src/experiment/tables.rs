@@ -32,11 +32,11 @@ type OdometryOf = fn(&RunEvaluation) -> Option<&OdometryReport>;
 
 /// The depth scalings of Table III, in row order, with the evaluation's report for each.
 const DEPTH_SCALINGS: [(&str, DepthOf); 5] = [
-    ("no scaling", |e| Some(&e.depth_none)),
+    ("no scaling", |e| e.depth_none.as_ref()),
     ("camera height", |e| e.depth_camera_height.as_ref()),
     ("DNet", |e| e.depth_dnet.as_ref()),
     ("RANSAC plane", |e| e.depth_ransac.as_ref()),
-    ("median", |e| Some(&e.depth_median)),
+    ("median", |e| e.depth_median.as_ref()),
 ];
 
 /// The odometry variants of Table IV, in row order: a suffix for the row label and the report.
@@ -92,12 +92,14 @@ fn scale_losses_label(losses: ScaleLosses) -> String {
 }
 
 /// Builds the table of `experiment` from the scored runs (and, for `vo`, outside
-/// trajectories); `protocol` says how the numbers were measured.
+/// trajectories, all scored over segments of `segments_m`); `protocol` says how the numbers
+/// were measured.
 pub fn make(
     experiment: Experiment,
     runs: &[ScoredRun],
     sequences: &[u32],
     externals: &[ExternalScore],
+    segments_m: &[f64],
     protocol: &str,
 ) -> anyhow::Result<ResultTable> {
     Ok(match experiment {
@@ -110,7 +112,7 @@ pub fn make(
             protocol,
         )?,
         Experiment::Depth => depth(runs, sequences[0], protocol)?,
-        Experiment::Vo => vo(runs, sequences, externals, protocol)?,
+        Experiment::Vo => vo(runs, sequences, externals, segments_m, protocol)?,
         Experiment::Retrain => summary(
             "Table V: before and after online retraining",
             runs,
@@ -119,6 +121,14 @@ pub fn make(
             protocol,
         )?,
     })
+}
+
+/// `20..160` for the lengths 20, 40, .., 160.
+fn segments_text(segments_m: &[f64]) -> String {
+    match (segments_m.first(), segments_m.last()) {
+        (Some(first), Some(last)) => format!("{first}..{last}"),
+        _ => "no".into(),
+    }
 }
 
 /// The evaluation of `run` on `sequence` (every run was scored on every chosen sequence).
@@ -184,9 +194,9 @@ fn summary(
         let mut values = vec![
             e.scale_mean,
             e.scale_std,
-            Some(e.depth_none.metrics.abs_rel),
-            Some(e.gt_over_pred_median),
-            Some(e.depth_median.metrics.abs_rel),
+            e.depth_none.as_ref().map(|d| d.metrics.abs_rel),
+            e.gt_over_pred_median,
+            e.depth_median.as_ref().map(|d| d.metrics.abs_rel),
         ];
         if odometry {
             let vo = e.odometry.as_ref().map(|o| &o.unaligned);
@@ -249,6 +259,7 @@ fn vo(
     runs: &[ScoredRun],
     sequences: &[u32],
     externals: &[ExternalScore],
+    segments_m: &[f64],
     protocol: &str,
 ) -> anyhow::Result<ResultTable> {
     let columns = sequences
@@ -263,8 +274,9 @@ fn vo(
     let mut table = ResultTable::new(
         "Table IV: visual odometry",
         format!(
-            "{protocol} KITTI segment protocol over 20..160 m segments; no alignment unless \
-             the row says scale-aligned; outside trajectories scale-aligned."
+            "{protocol} KITTI segment protocol over {} m segments; no alignment unless the row \
+             says scale-aligned; outside trajectories scale-aligned.",
+            segments_text(segments_m)
         ),
         columns,
     );

@@ -1,0 +1,152 @@
+//! What the tables are scored on: a synthetic world (exact depth, road and poses) or a KITTI
+//! odometry root (poses only), and what that implies: the default sequences, the segment
+//! lengths of the odometry, the sentence that names the data in each table, and the frame of
+//! each timestamp of an outside TUM trajectory.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use monoscale_data::kitti_odometry::read_times;
+use monoscale_data::synth::DatasetManifest;
+use monoscale_eval::KITTI_SEGMENT_LENGTHS_M;
+
+use crate::eval_run::SEGMENT_LENGTHS_M;
+
+/// The dataset behind a table.
+pub enum ExperimentData {
+    /// A world written by `monoscale synth`.
+    Synthetic {
+        /// Its folder.
+        path: PathBuf,
+        /// Its `world.toml`.
+        manifest: Box<DatasetManifest>,
+    },
+    /// A KITTI odometry root (`sequences/NN`, `poses/NN.txt`).
+    KittiOdometry {
+        /// Its folder.
+        path: PathBuf,
+    },
+}
+
+impl ExperimentData {
+    /// Opens `path`: a synthetic world by its `world.toml`, else a KITTI odometry root by its
+    /// `sequences/` folder.
+    pub fn open(path: &Path) -> anyhow::Result<Self> {
+        let manifest_path = path.join("world.toml");
+        if manifest_path.is_file() {
+            return Ok(Self::Synthetic {
+                path: path.to_path_buf(),
+                manifest: Box::new(DatasetManifest::read(&manifest_path)?),
+            });
+        }
+        if path.join("sequences").is_dir() {
+            return Ok(Self::KittiOdometry {
+                path: path.to_path_buf(),
+            });
+        }
+        bail!(
+            "{}: neither a synthetic world (world.toml) nor a KITTI odometry root (sequences/NN)",
+            path.display()
+        )
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        match self {
+            Self::Synthetic { path, .. } | Self::KittiOdometry { path } => path,
+        }
+    }
+
+    /// The sequences scored when none are given: the world's test split (KITTI has none).
+    pub fn default_sequences(&self) -> anyhow::Result<Vec<u32>> {
+        match self {
+            Self::Synthetic { manifest, .. } => manifest
+                .split
+                .test
+                .iter()
+                .map(|s| {
+                    s.parse::<u32>()
+                        .with_context(|| format!("the world's test sequence name {s:?}"))
+                })
+                .collect(),
+            Self::KittiOdometry { .. } => Ok(Vec::new()),
+        }
+    }
+
+    /// The odometry's segment lengths: KITTI's 100..800 m, a fifth of that for the synthetic
+    /// world's drives of a few hundred metres.
+    pub fn segments_m(&self) -> &'static [f64] {
+        match self {
+            Self::Synthetic { .. } => &SEGMENT_LENGTHS_M,
+            Self::KittiOdometry { .. } => &KITTI_SEGMENT_LENGTHS_M,
+        }
+    }
+
+    /// The sentence naming the data, the frames and the sequences of a table.
+    pub fn describe(&self, frames: usize, sequences: &[u32]) -> String {
+        let frames = match frames {
+            0 => "every frame".to_string(),
+            n => format!("the first {n} frames"),
+        };
+        let list = sequences
+            .iter()
+            .map(|s| format!("{s:02}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let plural = if sequences.len() == 1 { "" } else { "s" };
+        match self {
+            Self::Synthetic { path, manifest } => format!(
+                "Synthetic world {} ({}x{}, camera height {} m), {frames} of sequence{plural} \
+                 {list}; nets alone, scored against the exact depth, road and poses.",
+                path.display(),
+                manifest.world.width,
+                manifest.world.height,
+                manifest.world.camera_height_m,
+            ),
+            Self::KittiOdometry { path } => format!(
+                "KITTI odometry {}, {frames} of sequence{plural} {list}, camera 2; nets alone, \
+                 scored against the poses (no exact depth or road: those cells are empty).",
+                path.display()
+            ),
+        }
+    }
+
+    /// The frame of `sequence` whose `times.txt` timestamp is nearest `t` (within half a
+    /// frame interval), for outside trajectories in TUM form.
+    pub fn frames_of_timestamps(
+        &self,
+        sequence: u32,
+        times_s: &[f64],
+    ) -> anyhow::Result<Vec<usize>> {
+        let path = self
+            .path()
+            .join("sequences")
+            .join(format!("{sequence:02}"))
+            .join("times.txt");
+        let frames = read_times(&path)?;
+        if frames.len() < 2 {
+            bail!("{}: fewer than two timestamps", path.display());
+        }
+        let spacing = (frames[frames.len() - 1] - frames[0]) / (frames.len() - 1) as f64;
+        times_s
+            .iter()
+            .map(|&t| {
+                let k = frames.partition_point(|&f| f < t);
+                let nearest = [k.saturating_sub(1), k.min(frames.len() - 1)]
+                    .into_iter()
+                    .min_by(|&a, &b| (frames[a] - t).abs().total_cmp(&(frames[b] - t).abs()))
+                    .unwrap_or(0);
+                if (frames[nearest] - t).abs() > 0.5 * spacing {
+                    bail!(
+                        "timestamp {t} s is not a frame of sequence {sequence:02} ({} holds \
+                         {} s to {} s)",
+                        path.display(),
+                        frames[0],
+                        frames[frames.len() - 1]
+                    );
+                }
+                Ok(nearest)
+            })
+            .collect()
+    }
+}
