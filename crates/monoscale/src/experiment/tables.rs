@@ -138,21 +138,23 @@ fn on(run: &ScoredRun, sequence: u32) -> anyhow::Result<&RunEvaluation> {
         .ok_or_else(|| anyhow::anyhow!("{} was not scored on sequence {sequence:02}", run.label))
 }
 
+/// The columns `NN <name>` of each sequence, in sequence order.
+fn per_sequence_columns(sequences: &[u32], names: [(&str, usize); 2]) -> Vec<TableColumn> {
+    sequences
+        .iter()
+        .flat_map(|s| {
+            names.map(|(name, decimals)| TableColumn::new(format!("{s:02} {name}"), decimals))
+        })
+        .collect()
+}
+
 /// Table I: the scale factor's mean and std per sequence, a row per run.
 fn scale_factor(
     runs: &[ScoredRun],
     sequences: &[u32],
     protocol: &str,
 ) -> anyhow::Result<ResultTable> {
-    let columns = sequences
-        .iter()
-        .flat_map(|s| {
-            [
-                TableColumn::new(format!("{s:02} {S_MEAN}"), 3),
-                TableColumn::new(format!("{s:02} {S_STD}"), 3),
-            ]
-        })
-        .collect();
+    let columns = per_sequence_columns(sequences, [(S_MEAN, 3), (S_STD, 3)]);
     let mut table = ResultTable::new(
         "Table I: plane-fit scale factor s = h_known / ĥ per sequence",
         format!("{protocol} s = 1 is metric."),
@@ -262,15 +264,7 @@ fn vo(
     segments_m: &[f64],
     protocol: &str,
 ) -> anyhow::Result<ResultTable> {
-    let columns = sequences
-        .iter()
-        .flat_map(|s| {
-            [
-                TableColumn::new(format!("{s:02} {T_ERR}"), 2),
-                TableColumn::new(format!("{s:02} {R_ERR}"), 2),
-            ]
-        })
-        .collect();
+    let columns = per_sequence_columns(sequences, [(T_ERR, 2), (R_ERR, 2)]);
     let mut table = ResultTable::new(
         "Table IV: visual odometry",
         format!(
