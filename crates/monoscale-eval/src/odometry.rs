@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use monoscale_geom::read_kitti_poses;
+use monoscale_geom::{frames_at_times, read_trajectory};
 use serde::Serialize;
 
 use crate::segments::{KITTI_SEGMENT_LENGTHS_M, SegmentError, segment_errors};
@@ -114,14 +114,34 @@ pub struct OdometryEvaluation {
     pub segments: Vec<SegmentError>,
 }
 
-/// Reads both KITTI pose files, matches frames (see [`match_frames`]) and evaluates.
+/// Reads the ground truth and the estimate (each a KITTI or a TUM file, see
+/// [`read_trajectory`]), gives a TUM estimate the frames its timestamps fall on (the ground
+/// truth's own timestamps when it is a TUM file, else `frame_times_s`, such as a KITTI
+/// sequence's `times.txt`), matches frames (see [`match_frames`]) and evaluates.
 pub fn evaluate_odometry_files(
     gt_path: &Path,
     est_path: &Path,
+    frame_times_s: Option<&[f64]>,
     options: &OdometryOptions,
 ) -> Result<OdometryEvaluation, EvalError> {
-    let gt = read_kitti_poses(gt_path)?;
-    let est = read_kitti_poses(est_path)?;
+    let gt = read_trajectory(gt_path)?;
+    let mut est = read_trajectory(est_path)?;
+    if let (Some(times), None) = (&est.timestamps_s, &est.frame_indices) {
+        let frame_times = gt
+            .timestamps_s
+            .as_deref()
+            .or(frame_times_s)
+            .ok_or_else(|| {
+                EvalError::Invalid(format!(
+                    "{}: a TUM estimate needs the frames' times: a TUM ground truth, or the \
+                 sequence's times.txt (--times)",
+                    est_path.display()
+                ))
+            })?;
+        let frames = frames_at_times(times, frame_times)
+            .map_err(|e| EvalError::Invalid(format!("{}: {e}", est_path.display())))?;
+        est.frame_indices = Some(frames);
+    }
     let matched = match_frames(&gt, &est, gt_path, est_path)?;
     evaluate_odometry(matched, options)
 }

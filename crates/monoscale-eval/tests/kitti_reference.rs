@@ -21,6 +21,7 @@ fn check(seq: &str, trans_pct: &str, rot: &str, ate: &str) {
     let eval = evaluate_odometry_files(
         &fixture(&format!("gt_{seq}.txt")),
         &fixture(&format!("example_0_{seq}.txt")),
+        None,
         &options,
     )
     .unwrap();

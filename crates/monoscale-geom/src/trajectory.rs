@@ -280,6 +280,58 @@ pub fn parse_tum_poses(reader: impl BufRead, path: &Path) -> Result<Trajectory, 
     })
 }
 
+/// Reads a trajectory in KITTI form (12 or 13 numbers per row) or TUM form (8), told apart by
+/// the first data row; a TUM trajectory keeps its timestamps (see [`frames_at_times`]).
+pub fn read_trajectory(path: &Path) -> Result<Trajectory, GeomError> {
+    let file = std::fs::File::open(path).map_err(GeomError::io(path))?;
+    let first = data_lines(std::io::BufReader::new(file), path)
+        .next()
+        .transpose()?
+        .ok_or_else(|| GeomError::Empty {
+            path: path.to_path_buf(),
+        })?;
+    match first.1.split_whitespace().count() {
+        8 => read_tum_poses(path),
+        _ => read_kitti_poses(path),
+    }
+}
+
+/// The index of the frame of `frame_times_s` (ascending, seconds) nearest each of `times_s`;
+/// a time further than half the mean frame interval from every frame is an error naming it.
+pub fn frames_at_times(times_s: &[f64], frame_times_s: &[f64]) -> Result<Vec<usize>, GeomError> {
+    let n = frame_times_s.len();
+    let increasing = |w: &[f64]| w[1].partial_cmp(&w[0]) == Some(std::cmp::Ordering::Greater);
+    if n < 2 || !frame_times_s.windows(2).all(increasing) {
+        return Err(GeomError::Invalid(format!(
+            "frame times: {n} given, at least 2 increasing ones are needed"
+        )));
+    }
+    let half_interval = 0.5 * (frame_times_s[n - 1] - frame_times_s[0]) / (n - 1) as f64;
+    times_s
+        .iter()
+        .map(|&t| {
+            let k = frame_times_s.partition_point(|&f| f < t);
+            let nearest = [k.saturating_sub(1), k.min(n - 1)]
+                .into_iter()
+                .min_by(|&a, &b| {
+                    (frame_times_s[a] - t)
+                        .abs()
+                        .total_cmp(&(frame_times_s[b] - t).abs())
+                })
+                .unwrap_or(0);
+            if (frame_times_s[nearest] - t).abs() <= half_interval {
+                Ok(nearest)
+            } else {
+                Err(GeomError::Invalid(format!(
+                    "timestamp {t} s is no frame's (the frames run from {} s to {} s)",
+                    frame_times_s[0],
+                    frame_times_s[n - 1]
+                )))
+            }
+        })
+        .collect()
+}
+
 /// Writes `trajectory` as a TUM file, atomically. Without stored timestamps, the row index
 /// divided by `default_rate_hz` is used.
 ///
@@ -323,6 +375,32 @@ mod tests {
 
     const TWO_ROWS: &[u8] = b"1 0 0 0 0 1 0 0 0 0 1 0\n\
         1 0 0 0.5 0 1 0 -0.1 0 0 1 2.25\n";
+
+    #[test]
+    fn either_form_is_read_and_times_find_their_frames() {
+        let dir = tempfile::tempdir().unwrap();
+        let kitti = dir.path().join("k.txt");
+        std::fs::write(
+            &kitti,
+            "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0.5 0 1 0 0 0 0 1 2\n",
+        )
+        .unwrap();
+        let tum = dir.path().join("t.txt");
+        std::fs::write(&tum, "# comment\n0.2 0 0 1 0 0 0 1\n").unwrap();
+        let k = read_trajectory(&kitti).unwrap();
+        assert_eq!((k.len(), k.timestamps_s.is_none()), (2, true));
+        assert!((k.poses[1].translation.vector.z - 2.0).abs() < 1e-12);
+        let t = read_trajectory(&tum).unwrap();
+        assert_eq!(t.timestamps_s, Some(vec![0.2]));
+        let frames = [0.0, 0.1036, 0.2072, 0.3108];
+        assert_eq!(
+            frames_at_times(&[0.0, 0.21, 0.31], &frames).unwrap(),
+            [0, 2, 3]
+        );
+        let err = frames_at_times(&[0.5], &frames).unwrap_err().to_string();
+        assert!(err.contains("timestamp 0.5 s is no frame's"), "{err}");
+        assert!(frames_at_times(&[0.0], &[0.1, 0.0]).is_err());
+    }
 
     #[test]
     fn parses_twelve_columns() {

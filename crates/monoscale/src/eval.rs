@@ -52,12 +52,17 @@ enum AlignArg {
 
 #[derive(Debug, Args)]
 struct OdometryArgs {
-    /// Ground-truth KITTI pose file (12 columns per row).
+    /// Ground truth: a KITTI pose file (12 columns per row) or a TUM file (8 columns).
     #[arg(long)]
     gt: PathBuf,
-    /// Estimated KITTI pose file (12 columns, or 13 with a leading frame index).
+    /// Estimate: a KITTI pose file (12 columns, or 13 with a leading frame index) or a TUM
+    /// file, matched to the frames by its timestamps.
     #[arg(long)]
     est: PathBuf,
+    /// The sequence's `times.txt` (one time per frame, seconds), for a TUM estimate against a
+    /// KITTI ground truth.
+    #[arg(long)]
+    times: Option<PathBuf>,
     /// Segment protocol.
     #[arg(long, value_enum, default_value_t = ProtocolArg::Kitti)]
     protocol: ProtocolArg,
@@ -161,8 +166,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 fn odometry(args: OdometryArgs) -> anyhow::Result<()> {
-    let eval = monoscale_eval::evaluate_odometry_files(&args.gt, &args.est, &args.to_options())
-        .context("odometry evaluation failed")?;
+    let times = match &args.times {
+        Some(path) => Some(monoscale_data::kitti_odometry::read_times(path)?),
+        None => None,
+    };
+    let eval = monoscale_eval::evaluate_odometry_files(
+        &args.gt,
+        &args.est,
+        times.as_deref(),
+        &args.to_options(),
+    )
+    .context("odometry evaluation failed")?;
     if let Some(dir) = &args.plot {
         plot::plot_odometry(&eval, dir).context("writing odometry plots")?;
     }

@@ -56,6 +56,52 @@ fn a_kitti_sequence_gives_depth_masks_scale_rows_and_a_trajectory() {
     assert_eq!(kitti.lines().count(), 12);
     let tum = std::fs::read_to_string(out.join("trajectory_tum.txt")).unwrap();
     assert_eq!(tum.lines().count(), 12);
+    // Both forms read back through `eval odometry` as the same trajectory: zero error.
+    let (kitti_path, tum_path) = (
+        out.join("trajectory_kitti.txt"),
+        out.join("trajectory_tum.txt"),
+    );
+    let times = sequence.join("times.txt");
+    for (gt, est, extra) in [
+        (&kitti_path, &kitti_path, None),
+        (&kitti_path, &tum_path, Some(&times)),
+        (&tum_path, &tum_path, None),
+    ] {
+        let mut args = vec![
+            "eval",
+            "odometry",
+            "--gt",
+            path_str(gt),
+            "--est",
+            path_str(est),
+            "--json",
+        ];
+        if let Some(times) = extra {
+            args.extend(["--times", path_str(times)]);
+        }
+        let report = json_of(monoscale(&args));
+        assert_eq!(report["frames"], 12, "{report}");
+        for key in ["ate_m", "rpe_trans_m", "rpe_rot_deg"] {
+            let v = report[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{key}: {report}"));
+            assert!(
+                v < 1e-6,
+                "{} against {}: {key} {v}",
+                est.display(),
+                gt.display()
+            );
+        }
+    }
+    let err = expect_failure(&[
+        "eval",
+        "odometry",
+        "--gt",
+        path_str(&kitti_path),
+        "--est",
+        path_str(&tum_path),
+    ]);
+    assert!(err.contains("needs the frames' times"), "{err}");
     // The car drives forward (+z) at 5-15 m/s: the stage-1 model's motion points forward too,
     // at whatever scale it has.
     let last: Vec<f64> = kitti

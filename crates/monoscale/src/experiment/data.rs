@@ -9,6 +9,7 @@ use anyhow::{Context as _, bail};
 use monoscale_data::kitti_odometry::read_times;
 use monoscale_data::synth::DatasetManifest;
 use monoscale_eval::KITTI_SEGMENT_LENGTHS_M;
+use monoscale_geom::frames_at_times;
 
 use crate::eval_run::SEGMENT_LENGTHS_M;
 
@@ -111,8 +112,8 @@ impl ExperimentData {
         }
     }
 
-    /// The frame of `sequence` whose `times.txt` timestamp is nearest `t` (within half a
-    /// frame interval), for outside trajectories in TUM form.
+    /// The frame of `sequence` whose `times.txt` timestamp is nearest each of `times_s`
+    /// (within half a frame interval), for outside trajectories in TUM form.
     pub fn frames_of_timestamps(
         &self,
         sequence: u32,
@@ -124,29 +125,7 @@ impl ExperimentData {
             .join(format!("{sequence:02}"))
             .join("times.txt");
         let frames = read_times(&path)?;
-        if frames.len() < 2 {
-            bail!("{}: fewer than two timestamps", path.display());
-        }
-        let spacing = (frames[frames.len() - 1] - frames[0]) / (frames.len() - 1) as f64;
-        times_s
-            .iter()
-            .map(|&t| {
-                let k = frames.partition_point(|&f| f < t);
-                let nearest = [k.saturating_sub(1), k.min(frames.len() - 1)]
-                    .into_iter()
-                    .min_by(|&a, &b| (frames[a] - t).abs().total_cmp(&(frames[b] - t).abs()))
-                    .unwrap_or(0);
-                if (frames[nearest] - t).abs() > 0.5 * spacing {
-                    bail!(
-                        "timestamp {t} s is not a frame of sequence {sequence:02} ({} holds \
-                         {} s to {} s)",
-                        path.display(),
-                        frames[0],
-                        frames[frames.len() - 1]
-                    );
-                }
-                Ok(nearest)
-            })
-            .collect()
+        frames_at_times(times_s, &frames)
+            .with_context(|| format!("sequence {sequence:02} ({})", path.display()))
     }
 }

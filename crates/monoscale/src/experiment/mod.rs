@@ -16,7 +16,7 @@ use anyhow::{Context as _, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use monoscale_eval::{Alignment, ResultTable};
-use monoscale_geom::{Trajectory, read_kitti_poses, read_tum_poses, write_atomic};
+use monoscale_geom::{Trajectory, read_kitti_poses, read_trajectory, write_atomic};
 use monoscale_learn::device::DeviceSpec;
 
 use crate::eval_run::{RunEvaluation, evaluate_model, load_model, score_trajectory};
@@ -267,9 +267,8 @@ fn score_runs(
     Ok(scored)
 }
 
-/// Parses `LABEL=SEQUENCE:FILE` and reads the file (KITTI or TUM, told apart by the column
-/// count of its first pose line); TUM timestamps become the frames of the sequence's
-/// `times.txt` they fall on.
+/// Parses `LABEL=SEQUENCE:FILE` and reads the file (KITTI or TUM); TUM timestamps become the
+/// frames of the sequence's `times.txt` they fall on.
 fn read_external(text: &str, data: &ExperimentData) -> anyhow::Result<ExternalTrajectory> {
     let expected = "expected LABEL=SEQUENCE:FILE, e.g. orb-slam2=05:orb05.txt";
     let (label, rest) = text
@@ -286,29 +285,14 @@ fn read_external(text: &str, data: &ExperimentData) -> anyhow::Result<ExternalTr
         bail!("--trajectory {text}: {expected}");
     }
     let path = PathBuf::from(file);
-    let contents = std::fs::read_to_string(&path)
+    let mut trajectory = read_trajectory(&path)
         .with_context(|| format!("reading the trajectory {}", path.display()))?;
-    let columns = contents
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty() && !l.starts_with('#'))
-        .map(|l| l.split_whitespace().count())
-        .with_context(|| format!("{}: no poses in the file", path.display()))?;
-    let trajectory = match columns {
-        8 => {
-            let mut trajectory = read_tum_poses(&path)?;
-            let times = trajectory
-                .timestamps_s
-                .as_ref()
-                .with_context(|| format!("{}: a TUM file without timestamps", path.display()))?;
-            let frames = data
-                .frames_of_timestamps(sequence, times)
-                .with_context(|| format!("matching {} to its frames", path.display()))?;
-            trajectory.frame_indices = Some(frames);
-            trajectory
-        }
-        _ => read_kitti_poses(&path)?,
-    };
+    if let (Some(times), None) = (&trajectory.timestamps_s, &trajectory.frame_indices) {
+        let frames = data
+            .frames_of_timestamps(sequence, times)
+            .with_context(|| format!("matching {} to its frames", path.display()))?;
+        trajectory.frame_indices = Some(frames);
+    }
     Ok(ExternalTrajectory {
         label: label.trim().to_string(),
         sequence,

@@ -156,10 +156,27 @@ mod tests {
         assert!(text.contains("element vertex 6\n"), "{text}");
         let body = &ply[text.find("end_header\n").unwrap() + 11..];
         assert_eq!(body.len(), 6 * 15);
-        // The first point: pixel (0, 0) at 5 m.
-        let x = f32::from_le_bytes(body[0..4].try_into().unwrap());
-        assert!((x - (0.0 - 1.5) / 2.0 * 5.0).abs() < 1e-6, "{x}");
-        assert_eq!(&body[12..15], &[10, 20, 30]);
+        // Every point is its pixel back-projected: ((u - cx) z / fx, (v - cy) z / fy, z),
+        // in row-major order without the two sky pixels, with the pixel's colour.
+        let kept = [
+            (0, 0, 5.0),
+            (1, 0, 6.0),
+            (0, 1, 2.0),
+            (1, 1, 3.0),
+            (2, 1, 4.0),
+            (3, 1, 7.5),
+        ];
+        for (point, &(u, v, z)) in body.chunks_exact(15).zip(&kept) {
+            let xyz: Vec<f32> = point[..12]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect();
+            let expected = [(u as f32 - 1.5) * z / 2.0, (v as f32 - 0.5) * z / 2.0, z];
+            for (got, want) in xyz.iter().zip(expected) {
+                assert!((got - want).abs() < 1e-5, "pixel ({u}, {v}): {xyz:?}");
+            }
+            assert_eq!(&point[12..15], &[10, 20, 30]);
+        }
         let npy = std::fs::read(dir.path().join("npy/000007.npy")).unwrap();
         let array = npyz::NpyFile::new(&npy[..]).unwrap();
         assert_eq!(array.shape(), &[2, 4]);
