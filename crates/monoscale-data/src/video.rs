@@ -52,12 +52,13 @@ mod decode {
     }
 
     /// Decodes every frame of `video`, resizes it to `resolution` and writes it into
-    /// `out_dir` as `NNNNNN.png`, with a `camera.toml` whose intrinsics are `camera`'s (given
-    /// at the video's own size) rescaled to `resolution`, so that the folder reader opens the
-    /// result as a sequence. The frame rate is the container's when it has one.
+    /// `out_dir` as `NNNNNN.png`, with a `camera.toml` whose intrinsics are `camera`'s (read
+    /// from `camera_path`, given at the video's own size) rescaled to `resolution`, so that
+    /// the folder reader opens the result as a sequence. The frame rate is the container's
+    /// when it has one.
     pub fn extract_video_frames(
         video: &Path,
-        camera: &CameraToml,
+        (camera, camera_path): (&CameraToml, &Path),
         resolution: Resolution,
         out_dir: &Path,
     ) -> Result<VideoFrames, DataError> {
@@ -106,6 +107,7 @@ mod decode {
             .native_size
             .ok_or_else(|| video_err(video, "no frame could be decoded"))?;
         let frame_rate_hz = container_rate.unwrap_or(camera.frame_rate_hz);
+        camera.check_image_size(camera_path, native_size, video)?;
         let k = Intrinsics::new(camera.fx, camera.fy, camera.cx, camera.cy)?;
         let scaled = resized_intrinsics(&k, native_size, resolution)?;
         let folder_camera = CameraToml {
@@ -115,6 +117,8 @@ mod decode {
             cy: scaled.cy,
             camera_height_m: camera.camera_height_m,
             frame_rate_hz,
+            width: Some(resolution.width),
+            height: Some(resolution.height),
         };
         let text = toml::to_string(&folder_camera).map_err(|e| DataError::Invalid {
             what: "camera.toml",

@@ -106,6 +106,8 @@ fn camera() -> CameraToml {
         cy: 47.5,
         camera_height_m: 1.5,
         frame_rate_hz: 5.0,
+        width: Some(W),
+        height: Some(H),
     }
 }
 
@@ -159,7 +161,8 @@ fn raw_h264_and_mp4_decode_into_a_folder_of_frames() {
     std::fs::write(&raw, streams.concat()).unwrap();
     let out = dir.path().join("raw");
     std::fs::create_dir(&out).unwrap();
-    let got = extract_video_frames(&raw, &camera(), small, &out).unwrap();
+    let got =
+        extract_video_frames(&raw, (&camera(), Path::new("camera.toml")), small, &out).unwrap();
     assert_eq!((got.frames, got.native_size), (FRAMES, (W, H)));
     check_folder(&out, 5.0); // a raw stream has no timing: the camera file's rate
 
@@ -167,7 +170,8 @@ fn raw_h264_and_mp4_decode_into_a_folder_of_frames() {
     write_mp4(&mp4, &streams);
     let out = dir.path().join("mp4");
     std::fs::create_dir(&out).unwrap();
-    let got = extract_video_frames(&mp4, &camera(), small, &out).unwrap();
+    let got =
+        extract_video_frames(&mp4, (&camera(), Path::new("camera.toml")), small, &out).unwrap();
     assert_eq!(got.frames, FRAMES);
     check_folder(&out, 10.0); // the container's: 12 samples over 1.2 s
 }
@@ -181,7 +185,13 @@ fn other_containers_and_broken_files_are_clear_errors() {
     };
     let mkv = dir.path().join("drive.mkv");
     std::fs::write(&mkv, b"not read").unwrap();
-    let err = extract_video_frames(&mkv, &camera(), small, dir.path()).unwrap_err();
+    let err = extract_video_frames(
+        &mkv,
+        (&camera(), Path::new("camera.toml")),
+        small,
+        dir.path(),
+    )
+    .unwrap_err();
     assert!(
         err.to_string()
             .contains("drive.mkv: the .mkv container is not read"),
@@ -190,16 +200,43 @@ fn other_containers_and_broken_files_are_clear_errors() {
 
     let broken = dir.path().join("broken.mp4");
     std::fs::write(&broken, [7u8; 300]).unwrap();
-    let err = extract_video_frames(&broken, &camera(), small, dir.path()).unwrap_err();
+    let err = extract_video_frames(
+        &broken,
+        (&camera(), Path::new("camera.toml")),
+        small,
+        dir.path(),
+    )
+    .unwrap_err();
     assert!(
         err.to_string()
             .contains("broken.mp4: not a readable MP4/MOV file"),
         "{err}"
     );
 
+    let raw = dir.path().join("drive.h264");
+    std::fs::write(&raw, encoded().concat()).unwrap();
+    let other = CameraToml {
+        width: Some(2 * W),
+        height: Some(2 * H),
+        ..camera()
+    };
+    let err = extract_video_frames(&raw, (&other, Path::new("cam.toml")), small, dir.path())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("cam.toml") && err.contains("for 256x192 images, but"),
+        "{err}"
+    );
+
     let empty = dir.path().join("empty.h264");
     std::fs::write(&empty, []).unwrap();
-    let err = extract_video_frames(&empty, &camera(), small, dir.path()).unwrap_err();
+    let err = extract_video_frames(
+        &empty,
+        (&camera(), Path::new("camera.toml")),
+        small,
+        dir.path(),
+    )
+    .unwrap_err();
     assert!(
         err.to_string().contains("no frame could be decoded"),
         "{err}"

@@ -232,6 +232,38 @@ fn a_folder_with_a_corrupt_frame_reports_it_and_one_image_needs_a_camera() {
         &[],
     ));
     assert!(err.contains("no-run"), "{err}");
+
+    // Intrinsics for another image size: refused by the size the file gives, or by a
+    // principal point outside the image, for a folder and for one image alike.
+    std::fs::remove_file(images.join("000002.png")).unwrap();
+    for (extra, expected) in [
+        ("width = 640\nheight = 192\n", "for 640x192 images, but"),
+        (
+            "",
+            "principal point (400, 48) lies outside the 320x96 image",
+        ),
+    ] {
+        let camera = format!(
+            "fx = 185.6\nfy = 184.32\ncx = {}\ncy = 48.0\ncamera_height_m = 1.7\nframe_rate_hz = 10.0\n{extra}",
+            if extra.is_empty() { "400.0" } else { "160.0" }
+        );
+        let toml = dir.path().join("other.toml");
+        std::fs::write(&toml, camera).unwrap();
+        for input in [&images, &one] {
+            let out = dir.path().join("refused");
+            let err = failure_of(infer(
+                path_str(&model("depth-pose")),
+                path_str(input),
+                path_str(&out),
+                &["--camera", path_str(&toml)],
+            ));
+            assert!(
+                err.contains("other.toml") && err.contains(expected),
+                "{err}"
+            );
+            assert!(!out.exists());
+        }
+    }
 }
 
 #[cfg(not(feature = "video"))]

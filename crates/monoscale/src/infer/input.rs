@@ -65,6 +65,7 @@ pub fn open_input(
         let native = image::open(path)
             .with_context(|| format!("reading the image {}", path.display()))?
             .to_rgb8();
+        cam.check_image_size(camera, native.dimensions(), path)?;
         let k = Intrinsics::new(cam.fx, cam.fy, cam.cx, cam.cy)
             .with_context(|| format!("the intrinsics in {}", camera.display()))?;
         let intrinsics = resized_intrinsics(&k, native.dimensions(), resolution)?;
@@ -140,8 +141,12 @@ fn open_video(
         .prefix("monoscale-video-")
         .tempdir()
         .context("a temporary folder for the video's frames")?;
-    let got =
-        monoscale_data::video::extract_video_frames(path, &cam, options.resolution, frames.path())?;
+    let got = monoscale_data::video::extract_video_frames(
+        path,
+        (&cam, camera),
+        options.resolution,
+        frames.path(),
+    )?;
     log::info!(
         "{}: {} frames of {}x{} at {} Hz",
         path.display(),
