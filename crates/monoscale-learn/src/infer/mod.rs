@@ -122,6 +122,21 @@ impl RunModel {
         Ok(self)
     }
 
+    /// The depth net.
+    pub fn depth_net(&self) -> &DepthNet {
+        &self.depth
+    }
+
+    /// The plane net, if the run has one (or took one with [`RunModel::with_plane_of`]).
+    pub fn plane_net(&self) -> Option<&PlaneNet> {
+        self.plane.as_ref()
+    }
+
+    /// The egomotion net, if the run has one.
+    pub fn egomotion_net(&self) -> Option<&EgomotionNet> {
+        self.egomotion.as_ref()
+    }
+
     /// The image size the nets take, `(height, width)`.
     pub fn size(&self) -> (usize, usize) {
         (self.config.model.height, self.config.model.width)

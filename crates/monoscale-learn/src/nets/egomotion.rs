@@ -137,10 +137,19 @@ pub struct WsConvBlock {
 }
 
 impl WsConvBlock {
+    /// The weights the convolution applies: its raw weights with each filter standardised
+    /// (the forward pass computes them on every call; the ONNX export stores them).
+    ///
+    /// # Shapes
+    /// Returns `[O, I, k, k]`.
+    pub fn standardized_weight(&self) -> Tensor<4> {
+        standardize_weight(self.conv.weight.val())
+    }
+
     /// # Shapes
     /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, ceil(H/2), ceil(W/2)]`.
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let weight = standardize_weight(self.conv.weight.val()); // [O, I, k, k]
+        let weight = self.standardized_weight(); // [O, I, k, k]
         let y = conv::forward_with(&self.conv, x, weight, None, Activation::Identity); // [B, O, H/2, W/2]
         norm::group_norm(&self.norm, y, Activation::Relu)
     }

@@ -23,6 +23,10 @@ pub use input::{IMAGE_MEAN, IMAGE_STD, normalize_image, stack_egomotion_input};
 pub use params::trainable_param_count;
 pub use plane::{PlaneDecoder, PlaneDecoderConfig, PlaneNet, PlaneNetConfig};
 pub use resnet::{
-    BasicBlock, ENCODER_STRIDE, EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig,
+    BasicBlock, ENCODER_STRIDE, EncoderFeatures, ResNet18Encoder, ResNet18EncoderConfig, STEM_POOL,
+    batch_norm_affine,
 };
-pub use unet::{DecoderLevel, ReflectConv3x3, UNetDecoder, last_level_width};
+pub use unet::{
+    DECODER_ELU, DecoderLevel, REFLECT_PADDING, ReflectConv3x3, UNetDecoder, decoder_inputs,
+    last_level_width,
+};

@@ -20,6 +20,12 @@ use monoscale_ops::pool::{PoolSpec, max_pool2d};
 const RESNET18_WIDTHS: [usize; 5] = [64, 64, 128, 256, 512];
 /// The encoder's total downsampling (stem stride 2, max pool 2, three strided layers).
 pub const ENCODER_STRIDE: usize = 32;
+/// The max pooling after the stem (torchvision's): 3x3 window, stride 2, padding 1.
+pub const STEM_POOL: PoolSpec = PoolSpec {
+    kernel: [3, 3],
+    stride: [2, 2],
+    padding: [1, 1],
+};
 /// Smallest input side: the decoder's reflection padding needs ≥ 2 pixels at H/32.
 const MIN_INPUT_SIDE: usize = 2 * ENCODER_STRIDE;
 
@@ -183,12 +189,7 @@ impl ResNet18Encoder {
         check_shape("image", &image, 3, self.image_height, self.image_width)?;
         let x = normalize_image(image); // [B, 3, H, W]
         let f0 = conv_bn(&self.conv1, &self.bn1, x, None, Activation::Relu); // [B, c0, H/2, W/2]
-        let pool = PoolSpec {
-            kernel: [3, 3],
-            stride: [2, 2],
-            padding: [1, 1],
-        };
-        let x = max_pool2d(f0.clone(), pool); // [B, c0, H/4, W/4]
+        let x = max_pool2d(f0.clone(), STEM_POOL); // [B, c0, H/4, W/4]
         let f1 = run_layer(&self.layer1, x); // [B, c1, H/4, W/4]
         let f2 = run_layer(&self.layer2, f1.clone()); // [B, c2, H/8, W/8]
         let f3 = run_layer(&self.layer3, f2.clone()); // [B, c3, H/16, W/16]
@@ -225,10 +226,22 @@ fn conv_bn(
             ),
         };
     }
-    let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt(); // [C_out]
-    let bias = bn.beta.val() - bn.running_mean.value() * scale.clone(); // [C_out]
+    let (scale, bias) = batch_norm_affine(bn);
     conv::forward_affine(conv, x, scale, bias, residual, activation)
 }
+
+/// A BatchNorm with its running statistics as the affine map per channel it is at inference:
+/// `(scale, bias)` = `(γ/σ, β − μ·γ/σ)` with σ = √(running_var + ε). The inference path
+/// applies it in the convolution's epilogue; the ONNX export folds it into the weights.
+///
+/// # Shapes
+/// Returns two `[C]` tensors.
+pub fn batch_norm_affine(bn: &BatchNorm) -> (Tensor<1>, Tensor<1>) {
+    let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt(); // [C]
+    let bias = bn.beta.val() - bn.running_mean.value() * scale.clone(); // [C]
+    (scale, bias)
+}
+
 fn run_layer(blocks: &[BasicBlock], x: Tensor<4>) -> Tensor<4> {
     blocks.iter().fold(x, |x, block| block.forward(x))
 }

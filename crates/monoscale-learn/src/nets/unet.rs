@@ -14,12 +14,20 @@ use monoscale_ops::activation::Activation;
 use monoscale_ops::conv::{self, Border, ConvSpec};
 
 /// The decoder's activation: ELU with PyTorch's default alpha, as in the reference decoder.
-const DECODER_ELU: Activation = Activation::Elu { alpha: 1.0 };
+pub const DECODER_ELU: Activation = Activation::Elu { alpha: 1.0 };
 
 /// Width of the decoder's last, full-resolution level for given encoder widths: half the H/2
 /// skip width (32 for the standard encoder).
 pub fn last_level_width(encoder_channels: [usize; 5]) -> usize {
     (encoder_channels[0] / 2).max(1)
+}
+
+/// The decoder's input and the skip each level adds after its upsampling, coarsest level
+/// first: of the encoder's maps (H/2 .. H/32) the H/32 one enters, the levels add the H/16,
+/// H/8, H/4 and H/2 maps, the last level none.
+pub fn decoder_inputs<T>(features: [T; 5]) -> (T, [Option<T>; 5]) {
+    let [f0, f1, f2, f3, f4] = features;
+    (f4, [Some(f3), Some(f2), Some(f1), Some(f0), None])
 }
 
 /// 3x3 convolution on a reflection-padded input, no activation: the building block of the
@@ -67,11 +75,16 @@ impl ReflectConv3x3 {
     }
 }
 
-/// A 3x3 stride-1 convolution with one pixel of reflection padding and `activation`.
+/// Pixels of reflection padding on each side before a [`ReflectConv3x3`] (its module's own
+/// padding is `Valid`).
+pub const REFLECT_PADDING: usize = 1;
+
+/// A 3x3 stride-1 convolution with [`REFLECT_PADDING`] pixels of reflection padding and
+/// `activation`.
 fn reflect_spec(activation: Activation) -> ConvSpec {
     ConvSpec {
         stride: [1, 1],
-        padding: [1, 1],
+        padding: [REFLECT_PADDING; 2],
         border: Border::Reflect,
         activation,
     }
@@ -125,9 +138,8 @@ impl UNetDecoder {
     /// # Shapes
     /// `features`: the encoder's maps (H/2 .. H/32); returns `[B, out_channels, H, W]`.
     pub fn forward(&self, features: EncoderFeatures) -> Tensor<4> {
-        let [f0, f1, f2, f3, f4] = features;
-        let mut skips = [Some(f3), Some(f2), Some(f1), Some(f0), None].into_iter();
-        let mut x = f4; // [B, c4, H/32, W/32]
+        let (mut x, skips) = decoder_inputs(features); // x: [B, c4, H/32, W/32]
+        let mut skips = skips.into_iter();
         for level in &self.levels {
             x = level.conv_in.forward(x, DECODER_ELU); // [B, c_out, h, w]
             // Upsampled, the skip added (not concatenated), and convolved in one op.
