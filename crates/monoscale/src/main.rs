@@ -8,6 +8,7 @@ mod data;
 mod demo;
 mod eval;
 mod eval_run;
+mod export;
 mod infer;
 mod synth;
 mod train;
@@ -37,6 +38,9 @@ enum Command {
     /// Time the networks and a full training step (and compare them with PyTorch).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Export a run's nets (ONNX: depth, plane and egomotion with their heads in the graph).
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Render the built-in synthetic dataset (KITTI odometry layout, exact depth and poses).
     Synth(synth::SynthArgs),
     /// Metric depth, ground mask, scale factor and trajectory from a run's nets on your footage.
@@ -51,6 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(args) => demo::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Bench(command) => bench::run(command),
+        Command::Export(command) => export::run(command),
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),
         Command::Infer(args) => infer::run(args),
