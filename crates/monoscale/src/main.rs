@@ -10,6 +10,7 @@ mod demo;
 mod eval;
 mod eval_run;
 mod experiment;
+mod export;
 mod infer;
 mod synth;
 mod train;
@@ -37,11 +38,14 @@ enum Command {
     /// Evaluate odometry, depth or scale factors against ground truth.
     Eval(eval::EvalArgs),
     /// The paper's Tables I-V (scale factor, ablation, depth, odometry, retraining) from
-    /// training runs on a synthetic world.
+    /// training runs on a synthetic world or KITTI odometry.
     Experiment(experiment::ExperimentArgs),
     /// Time the networks and a full training step (and compare them with PyTorch).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Export a run's nets (ONNX: depth, plane and egomotion with their heads in the graph).
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Render the built-in synthetic dataset (KITTI odometry layout, exact depth and poses).
     Synth(synth::SynthArgs),
     /// Metric depth, ground mask, scale factor and trajectory from a run's nets on your footage.
@@ -57,6 +61,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Experiment(args) => experiment::run(args),
         Command::Bench(command) => bench::run(command),
+        Command::Export(command) => export::run(command),
         Command::Synth(args) => synth::run(args),
         Command::Train(args) => train::run(args),
         Command::Infer(args) => infer::run(args),

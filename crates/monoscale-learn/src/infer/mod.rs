@@ -148,9 +148,19 @@ impl RunModel {
         Ok(self)
     }
 
-    /// Whether the model has a plane net (and so a scale factor per frame).
-    pub fn has_plane(&self) -> bool {
-        self.plane.is_some()
+    /// The depth net.
+    pub fn depth_net(&self) -> &DepthNet {
+        &self.depth
+    }
+
+    /// The plane net, if the run has one (or took one with [`RunModel::with_plane_of`]).
+    pub fn plane_net(&self) -> Option<&PlaneNet> {
+        self.plane.as_ref()
+    }
+
+    /// The egomotion net, if the run has one.
+    pub fn egomotion_net(&self) -> Option<&EgomotionNet> {
+        self.egomotion.as_ref()
     }
 
     /// The image size the nets take, `(height, width)`.

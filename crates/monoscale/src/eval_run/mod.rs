@@ -119,7 +119,7 @@ pub fn load_model(
     let model = RunModel::load(run, device)
         .with_context(|| format!("loading the nets of {}", run.display()))?;
     Ok(match plane {
-        Some(plane) if !model.has_plane() => model.with_plane_of(plane)?,
+        Some(plane) if model.plane_net().is_none() => model.with_plane_of(plane)?,
         _ => model,
     })
 }
