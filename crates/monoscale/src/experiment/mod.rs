@@ -386,10 +386,7 @@ mod tests {
         assert_eq!(t.trajectory.frame_indices, Some(vec![0, 2]));
         std::fs::write(&tum, "0.0 0 0 0 0 0 0 1\n5.0 0 0 1 0 0 0 1\n").unwrap();
         let err = format!("{:#}", read_external(&spec, &data).unwrap_err());
-        assert!(
-            err.contains("timestamp 5 s is not a frame of sequence 05"),
-            "{err}"
-        );
+        assert!(err.contains("timestamp 5 s is no frame's"), "{err}");
         let err = read_external("orb:5", &data).unwrap_err().to_string();
         assert!(err.contains("LABEL=SEQUENCE:FILE"), "{err}");
         let err = read_external("orb=x5:f.txt", &data)
