@@ -1,12 +1,16 @@
-"""Times the exported depth and egomotion nets in ONNX Runtime on the CPU.
+"""Times the exported depth and egomotion nets in ONNX Runtime and OpenVINO on the CPU.
 
-Usage: python3 bench/onnx_infer.py EXPORT_DIR [--threads 2] [--runs 20] [--warmup 3]
+Usage: python3 bench/onnx_infer.py EXPORT_DIR (or --export-dir EXPORT_DIR) [--threads 2]
+                                   [--runs 20] [--warmup 3] [--runtimes onnxruntime,openvino]
 
 EXPORT_DIR is the output of `monoscale export onnx` (for the reference size:
-`--height 192 --width 640`). Each net runs at batch 1 on random inputs of the size model.json
-gives, `--warmup` untimed runs, then `--runs` timed ones; prints one JSON object with the
-minimum and median milliseconds per net, the image size, the thread count, the ONNX Runtime
-version and the CPU model.
+`--height 192 --width 640`); `monoscale bench nets` calls this script on its own export.
+Each net runs at batch 1 on random inputs of the size model.json gives, `--warmup` untimed
+runs, then `--runs` timed ones, in each runtime given: ONNX Runtime (CPU provider, all graph
+optimisations, `--threads` intra-op threads) and OpenVINO (CPU device, f32 inference
+precision, `--threads` inference threads, latency mode). A runtime whose package cannot be
+imported is skipped and named with the reason. Prints one JSON object on one line: the
+minimum and median seconds per net and runtime, the versions, the thread count and the CPU.
 """
 
 import argparse
@@ -16,7 +20,6 @@ import statistics
 import time
 
 import numpy as np
-import onnxruntime as ort
 
 
 def cpu_model():
@@ -42,40 +45,87 @@ def feeds_for(entry, rng):
     return feeds
 
 
-def time_net(path, feeds, threads, warmup, runs):
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+def timed(run, warmup, runs):
     for _ in range(warmup):
-        session.run(None, feeds)
+        run()
     times = []
     for _ in range(runs):
         start = time.perf_counter()
-        session.run(None, feeds)
-        times.append((time.perf_counter() - start) * 1e3)
-    return {"min_ms": min(times), "median_ms": statistics.median(times), "runs": runs}
+        run()
+        times.append(time.perf_counter() - start)
+    return {"min_s": min(times), "median_s": statistics.median(times), "runs": runs}
+
+
+def onnxruntime_runner(threads):
+    import onnxruntime as ort
+
+    def load(path, feeds):
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+        return lambda: session.run(None, feeds)
+
+    return ort.__version__, load
+
+
+def openvino_runner(threads):
+    import openvino as ov
+
+    core = ov.Core()
+
+    def load(path, feeds):
+        config = {
+            "INFERENCE_PRECISION_HINT": "f32",
+            "INFERENCE_NUM_THREADS": str(threads),
+            "PERFORMANCE_HINT": "LATENCY",
+        }
+        compiled = core.compile_model(core.read_model(path), "CPU", config)
+        request = compiled.create_infer_request()
+        return lambda: request.infer(feeds)
+
+    return ov.__version__, load
+
+
+RUNNERS = {"onnxruntime": onnxruntime_runner, "openvino": openvino_runner}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("export_dir")
+    parser.add_argument("export_dir", nargs="?")
+    parser.add_argument("--export-dir", dest="export_dir_option")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--runtimes", default="onnxruntime,openvino")
     args = parser.parse_args()
-    with open(os.path.join(args.export_dir, "model.json")) as f:
+    export_dir = args.export_dir or args.export_dir_option
+    if export_dir is None:
+        parser.error("give the export folder (EXPORT_DIR or --export-dir)")
+    with open(os.path.join(export_dir, "model.json")) as f:
         manifest = json.load(f)
     rng = np.random.default_rng(0)
-    results = {}
-    for net in ("depth", "egomotion"):
-        entry = manifest["nets"].get(net)
-        if entry is None:
+    feeds = {
+        net: feeds_for(entry, rng)
+        for net, entry in manifest["nets"].items()
+        if net in ("depth", "egomotion")
+    }
+    runtimes, skipped = {}, {}
+    for name in [r for r in args.runtimes.split(",") if r]:
+        if name not in RUNNERS:
+            skipped[name] = "unknown runtime (onnxruntime, openvino)"
             continue
-        path = os.path.join(args.export_dir, entry["file"])
-        feeds = feeds_for(entry, rng)
-        results[net] = time_net(path, feeds, args.threads, args.warmup, args.runs)
+        try:
+            version, load = RUNNERS[name](args.threads)
+        except ImportError as e:
+            skipped[name] = f"cannot import it: {e}"
+            continue
+        nets = {}
+        for net, net_feeds in feeds.items():
+            path = os.path.join(export_dir, manifest["nets"][net]["file"])
+            nets[net] = timed(load(path, net_feeds), args.warmup, args.runs)
+        runtimes[name] = {"version": version, "nets": nets}
     print(
         json.dumps(
             {
@@ -83,11 +133,10 @@ def main():
                 "width": manifest["image"]["width"],
                 "batch": 1,
                 "threads": args.threads,
-                "onnxruntime": ort.__version__,
                 "cpu": cpu_model(),
-                "nets": results,
-            },
-            indent=2,
+                "runtimes": runtimes,
+                "skipped": skipped,
+            }
         )
     )
 

@@ -3,12 +3,12 @@
 //! egomotion on the 2 forward and 2 inverse pairs, with a placeholder loss instead of the warp,
 //! the loss terms and the plane fit; `monoscale bench train` times the full iteration) with
 //! burn, then runs `bench/torch_nets.py` (the same architectures in PyTorch, CPU) in the same
-//! invocation when a Python with torch is
-//! available, and prints the ratios (PyTorch time / monoscale time: > 1 means faster). The
-//! two sides take turns for `--rounds` rounds and each reports the minimum over all its timed
-//! runs after a warm-up (the machine may be shared; the least disturbed run is the one to
-//! compare), and the PyTorch twin's parameter counts must equal monoscale's, or the
-//! comparison is refused.
+//! invocation when a Python with torch is available, and the same nets exported to ONNX in
+//! ONNX Runtime and OpenVINO (`bench_peers`), and prints the ratios (peer time / monoscale
+//! time: > 1 means faster). The sides take turns for `--rounds` rounds and each reports the
+//! minimum over all its timed runs after a warm-up (the machine may be shared; the least
+//! disturbed run is the one to compare), and the peers' parameter counts must equal
+//! monoscale's, or the comparison is refused.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -25,6 +25,8 @@ use monoscale_learn::nets::{
 };
 use monoscale_ops::optim::FusedAdamConfig;
 use serde_json::{Value, json};
+
+use crate::bench_peers::OnnxPeers;
 
 /// What to benchmark.
 #[derive(Debug, Subcommand)]
@@ -78,6 +80,14 @@ pub struct NetsBenchArgs {
     /// torch.set_num_threads for the PyTorch run.
     #[arg(long, default_value_t = 2)]
     torch_threads: usize,
+    /// ONNX runtimes to time the same nets in, exported by monoscale (comma-separated:
+    /// onnxruntime, openvino; "none" skips them). Each needs its Python package under
+    /// --python; one that is absent is skipped with the reason.
+    #[arg(long, default_value = "onnxruntime,openvino")]
+    peers: String,
+    /// The script that times the exported nets in the ONNX runtimes.
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/onnx_infer.py"))]
+    peer_script: PathBuf,
     /// Load ImageNet weights (torchvision resnet18, .pth or .safetensors) into the depth
     /// encoder before timing (checks the import; timings do not depend on the values).
     #[arg(long)]
@@ -327,6 +337,7 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
     let mut ours: Option<Times> = None;
     let mut torch: Result<Option<(Value, Times)>, String> = Ok(None);
     let mut params = None;
+    let mut peers: Option<Result<OnnxPeers, String>> = None;
     for _ in 0..args.rounds.max(1) {
         let (infer_depth_s, infer_egomotion_s, counts) = time_inference(args, &device)?;
         let round = Times {
@@ -345,6 +356,24 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
                 }
                 Err(why) => Err(why),
             };
+        }
+        if args.peers != "none" && args.python != "none" {
+            let state = peers.get_or_insert_with(|| {
+                OnnxPeers::prepare(
+                    (args.height, args.width),
+                    (counts.depth, counts.egomotion),
+                    &args.python,
+                    &args.peer_script,
+                    &args.peers,
+                    (args.torch_threads, args.infer_iters),
+                )
+                .map_err(|e| format!("{e:#}"))
+            });
+            if let Ok(p) = state
+                && let Err(why) = p.time_round()
+            {
+                peers = Some(Err(why));
+            }
         }
     }
     let (ours, params) = ours.zip(params).context("no round ran")?;
@@ -367,6 +396,10 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
             .and_then(|t| t[key].as_f64())
             .map(|theirs| theirs / ours)
     };
+    let peer_ratio = |runtime: &str| {
+        let times = peers.as_ref()?.as_ref().ok()?.best().get(runtime)?;
+        Some(times.infer_s() / infer_s)
+    };
     let report = json!({
         "device": spec.to_string(),
         "cpu_model": cpu_model(),
@@ -387,6 +420,15 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         "torch": torch.as_ref().ok(),
         "torch_skipped": torch.as_ref().err(),
         "infer_ratio_vs_torch": ratio("infer_s", infer_s),
+        "peers": peers.as_ref().and_then(|p| p.as_ref().ok()).map(OnnxPeers::report),
+        "peers_skipped": match (&peers, args.peers.as_str(), args.python.as_str()) {
+            (_, "none", _) => Some("--peers none".to_string()),
+            (_, _, "none") => Some("--python none".to_string()),
+            (Some(Err(why)), _, _) => Some(why.clone()),
+            _ => None,
+        },
+        "infer_ratio_vs_onnxruntime": peer_ratio("onnxruntime"),
+        "infer_ratio_vs_openvino": peer_ratio("openvino"),
         "train_ratio_vs_torch": ratio("train_s", train_s),
         "train_nets_only_ratio_vs_torch": ratio("train_s", train_s),
     });
@@ -425,6 +467,24 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
     );
     if let Err(why) = &torch {
         println!("PyTorch comparison skipped: {why}");
+    }
+    if let Some(Ok(p)) = &peers {
+        for (name, t) in p.best() {
+            println!(
+                "inference total in {name} {:<10} {:>9.4} s   ratio {:>5.2}",
+                t.version,
+                t.infer_s(),
+                t.infer_s() / infer_s
+            );
+        }
+    }
+    if let Some(why) = report["peers_skipped"].as_str() {
+        println!("ONNX runtime comparison skipped: {why}");
+    }
+    if let Some(skipped) = report["peers"]["skipped"].as_object() {
+        for (name, why) in skipped {
+            println!("{name} skipped: {}", why.as_str().unwrap_or("skipped"));
+        }
     }
     Ok(())
 }

@@ -97,3 +97,48 @@ fn bench_infer_reports_end_to_end_and_nets_alone() {
     let err = expect_failure(&["bench", "infer", "--preset", "tiny", "--frames", "1"]);
     assert!(err.contains("at least 2 frames"), "{err}");
 }
+
+#[test]
+fn bench_nets_times_the_onnx_peers_or_says_why_not() {
+    let small = [
+        "--height",
+        "64",
+        "--width",
+        "64",
+        "--train-height",
+        "64",
+        "--train-width",
+        "64",
+        "--rounds",
+        "1",
+        "--infer-iters",
+        "1",
+        "--train-iters",
+        "1",
+        "--json",
+    ];
+    let mut args = vec!["bench", "nets"];
+    args.extend(small);
+    let report = json_of(monoscale(&args));
+    let ours = report["infer_s"].as_f64().unwrap();
+    for runtime in ["onnxruntime", "openvino"] {
+        let ratio = &report[format!("infer_ratio_vs_{runtime}")];
+        let timed = &report["peers"]["runtimes"][runtime];
+        if let Some(ratio) = ratio.as_f64() {
+            // The ratio is the peer's time over monoscale's, from the figures reported.
+            let theirs = timed["infer_s"].as_f64().unwrap();
+            assert!((ratio - theirs / ours).abs() < 1e-9, "{report}");
+            assert!(timed["version"].is_string(), "{report}");
+        } else {
+            // Skipped: the reason is named (no python3, or the package is absent).
+            let why = report["peers"]["skipped"][runtime]
+                .as_str()
+                .or(report["peers_skipped"].as_str());
+            assert!(why.is_some_and(|w| !w.is_empty()), "{runtime}: {report}");
+        }
+    }
+    args.extend(["--peers", "none"]);
+    let report = json_of(monoscale(&args));
+    assert_eq!(report["peers_skipped"], "--peers none");
+    assert!(report["infer_ratio_vs_onnxruntime"].is_null());
+}

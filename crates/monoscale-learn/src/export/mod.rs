@@ -63,7 +63,19 @@ pub fn export_run(
         height.unwrap_or(trained_height),
         width.unwrap_or(trained_width),
     );
-    check_size(&model, size)?;
+    export_model(&model, &run.display().to_string(), out, size)
+}
+
+/// Exports the nets of `model` (named `source` in `model.json`) into the folder `out` at
+/// `size` = `(height, width)`, as [`export_run`] does for a run folder; for nets held in
+/// memory, such as a benchmark's.
+pub fn export_model(
+    model: &RunModel,
+    source: &str,
+    out: &Path,
+    size: (usize, usize),
+) -> Result<Exported, ExportError> {
+    check_size(model, size)?;
     prepare_folder(out)?;
     let (h, w) = size;
     let mut written = Vec::new();
@@ -115,7 +127,7 @@ pub fn export_run(
         }
         None => remove_if_present(&out.join(EGOMOTION_FILE))?,
     }
-    let json = manifest(&run.display().to_string(), &model, size, &entries);
+    let json = manifest(source, model, size, &entries);
     let text = serde_json::to_string_pretty(&json).expect("a JSON value always serialises");
     let path = out.join(MANIFEST_FILE);
     monoscale_geom::write_atomic(&path, format!("{text}\n").as_bytes())?;
