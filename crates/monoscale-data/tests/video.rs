@@ -176,69 +176,52 @@ fn raw_h264_and_mp4_decode_into_a_folder_of_frames() {
     check_folder(&out, 10.0); // the container's: 12 samples over 1.2 s
 }
 
-#[test]
-fn other_containers_and_broken_files_are_clear_errors() {
-    let dir = tempfile::tempdir().unwrap();
+/// The error `extract_video_frames` gives for `video` with `camera` (read from `toml`).
+fn refusal(video: &Path, camera: &CameraToml, toml: &str) -> String {
     let small = Resolution {
         width: 64,
         height: 48,
     };
-    let mkv = dir.path().join("drive.mkv");
-    std::fs::write(&mkv, b"not read").unwrap();
-    let err = extract_video_frames(
-        &mkv,
-        (&camera(), Path::new("camera.toml")),
-        small,
-        dir.path(),
-    )
-    .unwrap_err();
+    let out = video.with_extension("frames");
+    std::fs::create_dir_all(&out).unwrap();
+    extract_video_frames(video, (camera, Path::new(toml)), small, &out)
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn other_containers_and_broken_files_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        path
+    };
+    let err = refusal(&write("drive.mkv", b"not read"), &camera(), "camera.toml");
     assert!(
-        err.to_string()
-            .contains("drive.mkv: the .mkv container is not read"),
+        err.contains("drive.mkv: the .mkv container is not read"),
         "{err}"
     );
-
-    let broken = dir.path().join("broken.mp4");
-    std::fs::write(&broken, [7u8; 300]).unwrap();
-    let err = extract_video_frames(
-        &broken,
-        (&camera(), Path::new("camera.toml")),
-        small,
-        dir.path(),
-    )
-    .unwrap_err();
+    let err = refusal(&write("broken.mp4", &[7u8; 300]), &camera(), "camera.toml");
     assert!(
-        err.to_string()
-            .contains("broken.mp4: not a readable MP4/MOV file"),
+        err.contains("broken.mp4: not a readable MP4/MOV file"),
         "{err}"
     );
-
-    let raw = dir.path().join("drive.h264");
-    std::fs::write(&raw, encoded().concat()).unwrap();
+    let err = refusal(&write("empty.h264", &[]), &camera(), "camera.toml");
+    assert!(err.contains("no frame could be decoded"), "{err}");
+    // Intrinsics for another size than the video's.
     let other = CameraToml {
         width: Some(2 * W),
         height: Some(2 * H),
         ..camera()
     };
-    let err = extract_video_frames(&raw, (&other, Path::new("cam.toml")), small, dir.path())
-        .unwrap_err()
-        .to_string();
+    let err = refusal(
+        &write("drive.h264", &encoded().concat()),
+        &other,
+        "cam.toml",
+    );
     assert!(
         err.contains("cam.toml") && err.contains("for 256x192 images, but"),
-        "{err}"
-    );
-
-    let empty = dir.path().join("empty.h264");
-    std::fs::write(&empty, []).unwrap();
-    let err = extract_video_frames(
-        &empty,
-        (&camera(), Path::new("camera.toml")),
-        small,
-        dir.path(),
-    )
-    .unwrap_err();
-    assert!(
-        err.to_string().contains("no frame could be decoded"),
         "{err}"
     );
 }
