@@ -178,8 +178,10 @@ fn time_inference(
         out.depth_m.into_data(); // waits for the result
         Ok(())
     })?;
+    // As a loaded model infers (`RunModel`): the filters standardised once, not per call.
+    let weights = ego.standardized_weights();
     let ego_s = best_seconds(args.infer_iters, || {
-        let pose = ego.forward(image.clone(), source.clone(), flow.clone())?;
+        let pose = ego.forward_with(Some(&weights), image.clone(), source.clone(), flow.clone())?;
         pose.into_data();
         Ok(())
     })?;

@@ -18,7 +18,7 @@ use monoscale_geom::nalgebra::Vector6;
 use monoscale_geom::{Intrinsics, Pose, se3_exp};
 
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
-use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
+use crate::nets::{DepthNet, EgomotionNet, PlaneNet, StandardizedWeights};
 use crate::scale::fit_ground_plane;
 use crate::train::{RunDir, RunInfo, TrainConfig, TrainError, intrinsics_tensors};
 
@@ -36,6 +36,12 @@ fn load_if_present<N: Checkpointed>(
     }
 }
 
+/// The net with its standardised filters, taken once for inference.
+fn with_standardized_weights(net: EgomotionNet) -> (EgomotionNet, StandardizedWeights) {
+    let weights = net.standardized_weights();
+    (net, weights)
+}
+
 /// Frame pairs per egomotion forward pass when composing a trajectory.
 const MOTION_BATCH: usize = 8;
 
@@ -46,7 +52,8 @@ pub struct RunModel {
     /// What the run is.
     pub info: RunInfo,
     depth: DepthNet,
-    egomotion: Option<EgomotionNet>,
+    /// The egomotion net with its filters standardised once (its weights never change here).
+    egomotion: Option<(EgomotionNet, StandardizedWeights)>,
     plane: Option<PlaneNet>,
     device: Device,
 }
@@ -77,7 +84,8 @@ impl RunModel {
             );
         }
         let depth = crate::train::load_net::<DepthNet>(&dir, &config.depth_net(), device)?;
-        let egomotion = load_if_present::<EgomotionNet>(&dir, &config.egomotion_net(), device)?;
+        let egomotion = load_if_present::<EgomotionNet>(&dir, &config.egomotion_net(), device)?
+            .map(with_standardized_weights);
         let plane = load_if_present::<PlaneNet>(&dir, &config.plane_net(), device)?;
         Ok(Self {
             config,
@@ -99,7 +107,9 @@ impl RunModel {
         })?;
         Ok(Self {
             depth: config.depth_net().init(device)?,
-            egomotion: Some(config.egomotion_net().init(device)?),
+            egomotion: Some(with_standardized_weights(
+                config.egomotion_net().init(device)?,
+            )),
             plane: Some(config.plane_net().init(device)?),
             info: RunInfo {
                 format: crate::train::RUN_FORMAT,
@@ -160,7 +170,7 @@ impl RunModel {
 
     /// The egomotion net, if the run has one.
     pub fn egomotion_net(&self) -> Option<&EgomotionNet> {
-        self.egomotion.as_ref()
+        self.egomotion.as_ref().map(|(net, _)| net)
     }
 
     /// The image size the nets take, `(height, width)`.
@@ -223,7 +233,7 @@ impl RunModel {
         sources: &[&ImageF32],
         flows: &[(&[f32], &[f32])],
     ) -> Result<Option<Vec<Pose>>, TrainError> {
-        let Some(egomotion) = &self.egomotion else {
+        let Some((egomotion, weights)) = &self.egomotion else {
             return Ok(None);
         };
         let (h, w) = self.size();
@@ -257,7 +267,11 @@ impl RunModel {
             flow.extend_from_slice(v);
         }
         let flow = Tensor::<4>::from_data(TensorData::new(flow, [b, 2, h, w]), &self.device);
-        let vectors = read_values(egomotion.forward(t, s, flow)?.into_data())?;
+        let vectors = read_values(
+            egomotion
+                .forward_with(Some(weights), t, s, flow)?
+                .into_data(),
+        )?;
         Ok(Some(
             vectors
                 .chunks_exact(6)

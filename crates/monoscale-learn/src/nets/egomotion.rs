@@ -146,10 +146,13 @@ impl WsConvBlock {
         standardize_weight(self.conv.weight.val())
     }
 
+    /// With `weight` the block's standardised filters computed before (inference), else
+    /// standardising them now (training, where the weights change every step).
+    ///
     /// # Shapes
     /// `x`: `[B, C_in, H, W]`; returns `[B, C_out, ceil(H/2), ceil(W/2)]`.
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let weight = self.standardized_weight(); // [O, I, k, k]
+    fn forward(&self, x: Tensor<4>, weight: Option<Tensor<4>>) -> Tensor<4> {
+        let weight = weight.unwrap_or_else(|| self.standardized_weight()); // [O, I, k, k]
         let y = conv::forward_with(&self.conv, x, weight, None, Activation::Identity); // [B, O, H/2, W/2]
         norm::group_norm(&self.norm, y, Activation::Relu)
     }
@@ -180,7 +183,23 @@ pub struct EgomotionNet {
     pub image_width: usize,
 }
 
+/// Every block's standardised filters, computed once for a net that only infers: its weights
+/// do not change between calls, so standardising them at each call (what training must do)
+/// is wasted work there. Take them again after the weights change.
+#[derive(Debug, Clone)]
+pub struct StandardizedWeights(Vec<Tensor<4>>);
+
 impl EgomotionNet {
+    /// The standardised filters of every block, for [`EgomotionNet::forward_with`].
+    pub fn standardized_weights(&self) -> StandardizedWeights {
+        StandardizedWeights(
+            self.blocks
+                .iter()
+                .map(WsConvBlock::standardized_weight)
+                .collect(),
+        )
+    }
+
     /// Predicts `[v_x, v_y, v_z, w_x, w_y, w_z]` of `T_source_target`. Images are in [0, 1]
     /// (normalised here); the flow (u, v) from target to source is in pixels and enters as is.
     ///
@@ -192,6 +211,28 @@ impl EgomotionNet {
         source: Tensor<4>,
         flow: Tensor<4>,
     ) -> Result<Tensor<2>, NetError> {
+        self.forward_with(None, target, source, flow)
+    }
+
+    /// [`EgomotionNet::forward`] with the blocks' standardised filters taken from `weights`
+    /// (computed by [`EgomotionNet::standardized_weights`] for these weights) instead of
+    /// standardised anew.
+    pub fn forward_with(
+        &self,
+        weights: Option<&StandardizedWeights>,
+        target: Tensor<4>,
+        source: Tensor<4>,
+        flow: Tensor<4>,
+    ) -> Result<Tensor<2>, NetError> {
+        if let Some(w) = weights
+            && w.0.len() != self.blocks.len()
+        {
+            return Err(NetError::BadConfig {
+                field: "standardized weights",
+                value: format!("{} for {} blocks", w.0.len(), self.blocks.len()),
+                expected: "one per block, from this net's standardized_weights",
+            });
+        }
         let (h, w) = (self.image_height, self.image_width);
         check_shape("target", &target, 3, h, w)?;
         check_shape("source", &source, 3, h, w)?;
@@ -208,7 +249,9 @@ impl EgomotionNet {
             }
         }
         let x = stack_egomotion_input(target, source, flow); // [B, 8, H, W]
-        let x = self.blocks.iter().fold(x, |x, block| block.forward(x)); // [B, C, H/128, W/128]
+        let x = self.blocks.iter().enumerate().fold(x, |x, (i, block)| {
+            block.forward(x, weights.map(|w| w.0[i].clone()))
+        }); // [B, C, H/128, W/128]
         let x = conv::forward(&self.pose, x, Activation::Identity); // [B, 6, h, w]
         let pose = x.mean_dim(3).mean_dim(2).reshape([batch, POSE_DIM]); // [B, 6]
         let translation = pose
@@ -248,6 +291,28 @@ mod tests {
             assert!(m.abs() < 1e-5, "{m}");
             assert!((v - 1.0).abs() < 1e-3, "{v}");
         }
+    }
+
+    use burn::tensor::Distribution;
+
+    #[test]
+    fn weights_standardised_once_give_the_same_pose() {
+        let device = Device::flex();
+        let net = EgomotionNetConfig::new()
+            .with_width_multiplier(0.25)
+            .with_image_height(64)
+            .with_image_width(64)
+            .init(&device)
+            .unwrap();
+        let image =
+            || Tensor::<4>::random([2, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);
+        let (t, s) = (image(), image());
+        let flow = Tensor::<4>::random([2, 2, 64, 64], Distribution::Normal(0.0, 2.0), &device);
+        let fresh = net.forward(t.clone(), s.clone(), flow.clone()).unwrap();
+        let weights = net.standardized_weights();
+        let cached = net.forward_with(Some(&weights), t, s, flow).unwrap();
+        let diff: f32 = (fresh - cached).abs().max().into_scalar();
+        assert!(diff == 0.0, "{diff}");
     }
 
     #[test]

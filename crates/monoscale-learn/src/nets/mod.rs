@@ -15,7 +15,8 @@ mod unet;
 
 pub use depth::{DepthDecoder, DepthDecoderConfig, DepthNet, DepthNetConfig, DepthOutput};
 pub use egomotion::{
-    EGOMOTION_IN_CHANNELS, EgomotionNet, EgomotionNetConfig, POSE_DIM, WsConvBlock,
+    EGOMOTION_IN_CHANNELS, EgomotionNet, EgomotionNetConfig, POSE_DIM, StandardizedWeights,
+    WsConvBlock,
 };
 pub use error::NetError;
 pub use imagenet::load_imagenet_weights;
