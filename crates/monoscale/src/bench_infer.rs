@@ -209,18 +209,7 @@ fn time_nets(
 
     let start = Instant::now();
     for chunk in pairs.chunks(BATCH) {
-        let firsts: Vec<&ImageF32> = chunk.iter().map(|s| &s.first).collect();
-        let seconds: Vec<&ImageF32> = chunk.iter().map(|s| &s.second).collect();
-        let flows = chunk
-            .iter()
-            .map(|s| {
-                s.flow
-                    .as_ref()
-                    .map(|f| (f.u.as_slice(), f.v.as_slice()))
-                    .context("a pair loaded without its flow")
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        model.predict_motion(&firsts, &seconds, &flows)?;
+        model.predict_pair_motion(chunk)?;
     }
     let egomotion_s = start.elapsed().as_secs_f64();
     Ok(Times {

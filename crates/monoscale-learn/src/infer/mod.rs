@@ -12,7 +12,7 @@ use std::path::Path;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use monoscale_data::image_buf::ImageF32;
-use monoscale_data::loader::load_pair;
+use monoscale_data::loader::{PairSample, load_pair};
 use monoscale_data::sample::{PairIndex, Sequence};
 use monoscale_geom::nalgebra::Vector6;
 use monoscale_geom::{Intrinsics, Pose, se3_exp};
@@ -322,29 +322,35 @@ impl RunModel {
                 .iter()
                 .map(|&pair| load_pair(seq, pair, Some(&self.config.data.flow)))
                 .collect::<Result<Vec<_>, _>>()?;
-            let firsts: Vec<&ImageF32> = samples.iter().map(|s| &s.first).collect();
-            let seconds: Vec<&ImageF32> = samples.iter().map(|s| &s.second).collect();
-            let flows = chunk
-                .iter()
-                .zip(&samples)
-                .map(|(pair, s)| {
-                    s.flow
-                        .as_ref()
-                        .map(|f| (f.u.as_slice(), f.v.as_slice()))
-                        .ok_or_else(|| TrainError::BadValue {
-                            what: "frame pair",
-                            value: format!("positions {} and {}", pair.first, pair.second),
-                            expected: "a pair loaded with its flow",
-                        })
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            // Target = the earlier frame, source = the later: the net gives T_second_first.
-            motions.extend(
-                self.predict_motion(&firsts, &seconds, &flows)?
-                    .unwrap_or_default(),
-            );
+            motions.extend(self.predict_pair_motion(&samples)?.unwrap_or_default());
         }
         Ok(Some(motions))
+    }
+}
+
+impl RunModel {
+    /// `T_second_first` of each loaded pair (with its flow), the earlier frame the target and
+    /// the later the source; `None` without an egomotion net.
+    pub fn predict_pair_motion(
+        &self,
+        samples: &[PairSample],
+    ) -> Result<Option<Vec<Pose>>, TrainError> {
+        let firsts: Vec<&ImageF32> = samples.iter().map(|s| &s.first).collect();
+        let seconds: Vec<&ImageF32> = samples.iter().map(|s| &s.second).collect();
+        let flows = samples
+            .iter()
+            .map(|s| {
+                s.flow
+                    .as_ref()
+                    .map(|f| (f.u.as_slice(), f.v.as_slice()))
+                    .ok_or(TrainError::BadValue {
+                        what: "frame pair",
+                        value: "loaded without its flow".into(),
+                        expected: "a pair loaded with its flow",
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        self.predict_motion(&firsts, &seconds, &flows)
     }
 }
 

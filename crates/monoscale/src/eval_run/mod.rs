@@ -124,9 +124,8 @@ pub fn load_model(
     })
 }
 
-/// Scores the nets of `model` (labelled `run` in the result) on `sequence` (default: the
-/// first test sequence) of the synthetic dataset at `data`, at most `max_frames` frames
-/// ([`ALL_FRAMES`]: all).
+/// Scores the nets of `model` (labelled `run` in the result) on `sequence` of the dataset at
+/// `data` (see [`open_sequence`]), at most `max_frames` frames ([`ALL_FRAMES`]: all).
 pub fn evaluate_model(
     model: &RunModel,
     run: &Path,
