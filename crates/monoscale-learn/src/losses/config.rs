@@ -74,21 +74,33 @@ impl LossConfig {
     /// The weight of `term` in epoch `epoch` (counted from 0), including the scale terms'
     /// start epoch and the translation-scaling schedule.
     pub fn weight(&self, term: LossTerm, epoch: usize) -> f32 {
+        let base = self.base_weight(term);
         let scale_active = epoch >= self.scale_start_epoch;
         let gate = |w: f32| if scale_active { w } else { 0.0 };
+        match term {
+            LossTerm::DepthScaling | LossTerm::CameraHeight => gate(base),
+            LossTerm::TranslationScaling => {
+                let growth = (self.translation_scaling_growth * epoch as f32)
+                    .min(self.translation_scaling_cap);
+                gate(base * (1.0 + growth))
+            }
+            _ => base,
+        }
+    }
+
+    /// The weight of `term` as configured, without the scale terms' start epoch and the
+    /// translation-scaling growth: one weighting for every epoch, so that validation losses
+    /// of different epochs compare.
+    pub fn base_weight(&self, term: LossTerm) -> f32 {
         match term {
             LossTerm::Reconstruction => self.reconstruction,
             LossTerm::InverseReconstruction => self.inverse_reconstruction,
             LossTerm::Smoothness => self.smoothness,
             LossTerm::DepthConsistency => self.depth_consistency,
             LossTerm::PoseConsistency => self.pose_consistency,
-            LossTerm::DepthScaling => gate(self.depth_scaling),
-            LossTerm::TranslationScaling => {
-                let growth = (self.translation_scaling_growth * epoch as f32)
-                    .min(self.translation_scaling_cap);
-                gate(self.translation_scaling * (1.0 + growth))
-            }
-            LossTerm::CameraHeight => gate(self.camera_height),
+            LossTerm::DepthScaling => self.depth_scaling,
+            LossTerm::TranslationScaling => self.translation_scaling,
+            LossTerm::CameraHeight => self.camera_height,
             LossTerm::PlaneConsistency => self.plane,
             LossTerm::PlaneRegulariser => self.plane_regulariser,
             LossTerm::PoseSupervision => self.pose_supervision,
@@ -115,6 +127,10 @@ mod tests {
         assert_eq!(c.weight(LossTerm::DepthScaling, 0), 0.0);
         assert_eq!(c.weight(LossTerm::DepthScaling, 1), 0.02);
         assert_eq!(c.weight(LossTerm::PoseConsistency, 0), 5.0);
+        // The base weights know no epoch: no start gate, no growth.
+        assert_eq!(c.base_weight(LossTerm::TranslationScaling), 0.6);
+        assert_eq!(c.base_weight(LossTerm::DepthScaling), 0.02);
+        assert_eq!(c.base_weight(LossTerm::PoseConsistency), 5.0);
     }
 
     #[test]

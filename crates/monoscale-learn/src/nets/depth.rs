@@ -138,6 +138,15 @@ impl DepthNet {
         let features = self.encoder.forward(image)?;
         Ok(self.decoder.forward(features))
     }
+
+    /// The net with its encoder's BatchNorm on batch or running statistics while it trains
+    /// ([`ResNet18Encoder::with_batch_statistics`]).
+    pub fn with_batch_statistics(self, batch_statistics: bool) -> Self {
+        Self {
+            encoder: self.encoder.with_batch_statistics(batch_statistics),
+            ..self
+        }
+    }
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! ImageNet weights load one to one (`nets::imagenet`). The `fc` head is left out.
 
 use burn::config::Config;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::{Device, Tensor};
@@ -196,6 +196,30 @@ impl ResNet18Encoder {
         let f4 = run_layer(&self.layer4, f3.clone()); // [B, c4, H/32, W/32]
         Ok([f0, f1, f2, f3, f4])
     }
+
+    /// The encoder with every BatchNorm normalising by each batch's statistics while it
+    /// trains (`batch_statistics`, burn's default) or by its running statistics, as at test
+    /// time (frozen statistics; γ and β still learn). Fine-tuning from a trained encoder
+    /// with frozen statistics keeps the depth it trains on equal to the depth it predicts
+    /// at test time (docs/architecture.md, "Stage 3 and BatchNorm").
+    pub fn with_batch_statistics(mut self, batch_statistics: bool) -> Self {
+        let flag = || Param::from_bool(batch_statistics);
+        self.bn1.training = flag();
+        for block in self
+            .layer1
+            .iter_mut()
+            .chain(&mut self.layer2)
+            .chain(&mut self.layer3)
+            .chain(&mut self.layer4)
+        {
+            block.bn1.training = flag();
+            block.bn2.training = flag();
+            if let Some((_, bn)) = block.downsample.as_mut() {
+                bn.training = flag();
+            }
+        }
+        self
+    }
 }
 
 /// `activation(bn(conv(x)) [+ residual])` (the residual is a block's shortcut). When the
@@ -286,6 +310,71 @@ mod tests {
         for (a, b) in ours.iter().zip(&reference) {
             assert!((a - b).abs() < 1e-4 * b.abs().max(1.0), "{a} vs {b}");
         }
+    }
+
+    /// With frozen statistics an encoder on an autodiff device computes what it computes at
+    /// inference, leaves its running statistics alone and still gives γ a gradient; with
+    /// batch statistics it normalises by the batch instead (a different output).
+    #[test]
+    fn frozen_batch_statistics_train_with_the_inference_normalisation() {
+        let device = Device::flex();
+        let train_device = device.clone().autodiff();
+        let config = ResNet18EncoderConfig::new()
+            .with_width_multiplier(0.125)
+            .with_image_height(64)
+            .with_image_width(64);
+        let mut encoder = config.init(&train_device).unwrap();
+        let random =
+            |n, lo, hi| Tensor::<1>::random([n], Distribution::Uniform(lo, hi), &train_device);
+        let c = encoder.bn1.gamma.dims()[0];
+        encoder.bn1.running_mean = RunningState::new(random(c, -0.5, 0.5));
+        encoder.bn1.running_var = RunningState::new(random(c, 0.5, 2.0));
+        let image = Tensor::<4>::random([2, 3, 64, 64], Distribution::Default, &train_device);
+        let last = |features: EncoderFeatures| features[4].clone();
+        let inference = last(encoder.valid().forward(image.clone().inner()).unwrap());
+        let running_before: Vec<f32> = encoder
+            .bn1
+            .running_mean
+            .value()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+
+        let frozen = encoder.with_batch_statistics(false);
+        let out = last(frozen.forward(image.clone()).unwrap());
+        let grads = out.clone().sum().backward();
+        let (a, b): (Vec<f32>, Vec<f32>) = (
+            out.inner().into_data().try_to_vec().unwrap(),
+            inference.into_data().try_to_vec().unwrap(),
+        );
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-4 * y.abs().max(1.0), "{x} vs {y}");
+        }
+        let running_after: Vec<f32> = frozen
+            .bn1
+            .running_mean
+            .value()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert_eq!(running_before, running_after);
+        assert!(frozen.bn1.gamma.grad(&grads).is_some());
+
+        let batch = frozen.with_batch_statistics(true);
+        let out: Vec<f32> = last(batch.forward(image).unwrap())
+            .inner()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        let largest = out
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            largest > 1e-3,
+            "batch statistics changed nothing ({largest})"
+        );
     }
 
     #[test]

@@ -94,6 +94,11 @@ pub struct OptimConfig {
     pub beta_2: f32,
     /// Adam's epsilon (PyTorch's 1e-8).
     pub epsilon: f32,
+    /// Stage 3 normalises the depth encoder with stage 1's running BatchNorm statistics
+    /// (frozen) instead of each batch's, so the depth whose scale the camera-height losses
+    /// correct is the depth the net predicts at test time (docs/architecture.md, "Stage 3
+    /// and BatchNorm").
+    pub scaled_frozen_batch_norm: bool,
 }
 
 /// Epochs, checkpoints and the guards of a run.

@@ -20,7 +20,7 @@ use super::run_dir::{
 };
 use super::{DataSource, TrainBatch, TrainConfig, TrainError};
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
-use crate::losses::{LossTerm, LossTerms};
+use crate::losses::{LossConfig, LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::GroundPlane;
 use monoscale_ops::optim::FusedAdamConfig;
@@ -122,6 +122,22 @@ struct Nets {
     plane: Option<Slot<PlaneNet>>,
 }
 
+impl Nets {
+    /// The nets with the depth encoder's BatchNorm set for `stage`: batch statistics in
+    /// stage 1, running statistics in stage 3 when `optim.scaled_frozen_batch_norm` says so
+    /// (set after every load, so a resumed run trains as it started).
+    fn with_batch_norm_mode(mut self, stage: Stage, config: &TrainConfig) -> Self {
+        let batch_statistics = !(stage == Stage::Scaled && config.optim.scaled_frozen_batch_norm);
+        if let Some(slot) = self.depth.take() {
+            self.depth = Some(Slot {
+                net: slot.net.with_batch_statistics(batch_statistics),
+                optim: slot.optim,
+            });
+        }
+        self
+    }
+}
+
 /// A training run ready to go.
 pub struct Trainer {
     run: RunDir,
@@ -166,7 +182,8 @@ impl Trainer {
             options.stage,
             options.camera_height_m,
         )?;
-        let nets = seeded_initial_nets(&options, device)?;
+        let nets = seeded_initial_nets(&options, device)?
+            .with_batch_norm_mode(options.stage, &options.config);
         let config = options.config;
         let info = RunInfo {
             format: RUN_FORMAT,
@@ -217,6 +234,7 @@ impl Trainer {
                 (seeded_initial_nets(&options, device)?, Progress::START)
             }
         };
+        let nets = nets.with_batch_norm_mode(info.stage, &config);
         truncate_metrics(&run.metrics_path(), &progress)?;
         Ok(Self {
             run,
@@ -531,12 +549,7 @@ impl Trainer {
             }
             let batch = TrainBatch::from_batch(&batch, &device);
             let (terms, plane) = self.objective(&batch, epoch, false)?;
-            let value: f32 = match self.info.stage {
-                Stage::Plane => terms.total.into_scalar(),
-                _ => terms
-                    .get(LossTerm::Reconstruction)
-                    .map_or(f32::NAN, |t| t.into_scalar()),
-            };
+            let value = validation_value(self.info.stage, &terms, &self.config.loss);
             if value.is_finite() {
                 loss_sum += f64::from(value);
                 n += 1;
@@ -638,6 +651,28 @@ fn grad_sum<N: Module>(net: &N, grads: &GradientsParams) -> Option<f32> {
     };
     net.visit(&mut sum);
     (!sum.sums.is_empty()).then(|| Tensor::cat(sum.sums, 0).sum().into_scalar())
+}
+
+/// What validation compares between epochs: the plane loss in stage 2; the reconstruction
+/// term in stage 1; in stage 3 the reconstruction term plus the scale terms at their base
+/// weights ([`LossConfig::base_weight`]), since stage 3 is there for both and the scale terms
+/// grow and start by epoch in training. The scale terms are ones the run trains with, so
+/// a `--scale-losses none` run compares by reconstruction alone.
+fn validation_value(stage: Stage, terms: &LossTerms, loss: &LossConfig) -> f32 {
+    let value = |term: LossTerm| terms.get(term).map(|t| t.into_scalar::<f32>());
+    let reconstruction = value(LossTerm::Reconstruction).unwrap_or(f32::NAN);
+    match stage {
+        Stage::Plane => terms.total.clone().into_scalar(),
+        Stage::DepthPose => reconstruction,
+        Stage::Scaled => [
+            LossTerm::DepthScaling,
+            LossTerm::TranslationScaling,
+            LossTerm::CameraHeight,
+        ]
+        .into_iter()
+        .filter_map(|term| value(term).map(|v| loss.base_weight(term) * v))
+        .fold(reconstruction, |sum, v| sum + v),
+    }
 }
 
 /// The mean scale factor over the valid planes of a batch.
@@ -925,4 +960,39 @@ fn adam(config: &TrainConfig) -> FusedAdamConfig {
         .with_beta_1(config.optim.beta_1)
         .with_beta_2(config.optim.beta_2)
         .with_epsilon(config.optim.epsilon)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Stage 3 compares epochs by reconstruction plus its scale terms at their base weights;
+    /// stage 1 by reconstruction alone; stage 2 by its whole loss.
+    #[test]
+    fn validation_weighs_what_each_stage_is_for() {
+        let device = Device::flex();
+        let loss = LossConfig::new();
+        let scalar = |v: f32| Tensor::<1>::from_floats([v], &device);
+        let epoch = 3; // the translation-scaling weight has grown to 0.6 · 7
+        let terms = LossTerms::new(
+            &loss,
+            epoch,
+            vec![
+                (LossTerm::Reconstruction, scalar(0.08)),
+                (LossTerm::Smoothness, scalar(1.0)),
+                (LossTerm::DepthScaling, scalar(0.5)),
+                (LossTerm::TranslationScaling, scalar(0.2)),
+            ],
+            &device,
+        );
+        let scaled = validation_value(Stage::Scaled, &terms, &loss);
+        assert!(
+            (scaled - (0.08 + 0.02 * 0.5 + 0.6 * 0.2)).abs() < 1e-6,
+            "{scaled}"
+        );
+        let depth_pose = validation_value(Stage::DepthPose, &terms, &loss);
+        assert!((depth_pose - 0.08).abs() < 1e-7, "{depth_pose}");
+        let total: f32 = terms.total.clone().into_scalar();
+        assert_eq!(validation_value(Stage::Plane, &terms, &loss), total);
+    }
 }

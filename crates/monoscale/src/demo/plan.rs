@@ -16,6 +16,9 @@ pub const SIZE: (u32, u32) = (96, 320);
 pub const SEQUENCES: usize = 6;
 /// The world's seed (the committed checkpoints were trained on the world of this seed).
 pub const WORLD_SEED: u64 = 0;
+/// Stage 3's learning rates halve after this many of its (150-iteration) epochs: the third
+/// epoch settles at half the rate (docs/architecture.md, "The demo").
+const SCALED_HALVE_EVERY_EPOCHS: usize = 2;
 /// The name of the record that says what kind of demo an output folder holds.
 const PLAN_FILE: &str = "demo.toml";
 
@@ -54,7 +57,7 @@ impl DemoPlan {
                 quick,
                 from_scratch,
                 frames: 300,
-                scaled: (2, 150),
+                scaled: (3, 150),
                 unscaled_cap: (0, None),
                 validation_batches: 25,
             }
@@ -69,6 +72,7 @@ impl DemoPlan {
             Stage::Scaled => {
                 config.schedule.scaled_epochs = self.scaled.0;
                 config.schedule.max_iterations_per_epoch = self.scaled.1;
+                config.optim.halve_every_epochs = SCALED_HALVE_EVERY_EPOCHS;
             }
             Stage::DepthPose | Stage::Plane => {
                 config.schedule.max_iterations_per_epoch = self.unscaled_cap.0;
@@ -181,8 +185,9 @@ mod tests {
                 c.schedule.scaled_epochs,
                 c.schedule.max_iterations_per_epoch
             ),
-            (2, 150)
+            (3, 150)
         );
+        assert_eq!(c.optim.halve_every_epochs, 2);
         let c = plan.config(Stage::DepthPose).unwrap();
         assert_eq!(c.schedule.max_iterations_per_epoch, 0);
         assert_eq!(c.schedule.depth_pose_epochs, 8);
