@@ -10,7 +10,7 @@ use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, bounded};
 use image::RgbImage;
-use monoscale_geom::Intrinsics;
+use monoscale_geom::{Intrinsics, Pose, mirrored_horizontally};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 
 use crate::DataError;
@@ -56,6 +56,9 @@ pub struct Sample {
     pub camera_height_m: f64,
     /// Whether the sample was mirrored.
     pub flipped: bool,
+    /// Ground-truth `T_source_target` for the previous and the next source, from the frames'
+    /// poses (mirrored with the images when `flipped`); `None` when a frame has no pose.
+    pub motions_gt: Option<[Pose; 2]>,
 }
 
 /// Loads sample `index` of `seq` with augmentation `draw`: frames are flipped first, flows are
@@ -122,6 +125,21 @@ pub fn load_sample(
         intrinsics,
         camera_height_m: seq.camera_height_m,
         flipped: draw.flip,
+        motions_gt: motions_from_poses(seq, index, draw.flip),
+    })
+}
+
+/// `T_source_target = T_world_source⁻¹ · T_world_target` for the previous and the next source
+/// of `index`, mirrored when the sample is flipped; `None` unless all three frames have poses.
+fn motions_from_poses(seq: &Sequence, index: SampleIndex, flip: bool) -> Option<[Pose; 2]> {
+    let pose = |p: usize| seq.frames[p].t_world_cam;
+    let target = pose(index.target)?;
+    let motion = |p: usize| pose(p).map(|source| source.inverse() * target);
+    let motions = [motion(index.previous)?, motion(index.next)?];
+    Some(if flip {
+        motions.map(|m| mirrored_horizontally(&m))
+    } else {
+        motions
     })
 }
 
@@ -195,6 +213,8 @@ pub struct Batch {
     pub ids: Vec<(usize, usize)>,
     /// Whether each sample was flipped.
     pub flipped: Vec<bool>,
+    /// Ground-truth `T_source_target` (previous, next) per sample, where the data has poses.
+    pub motions_gt: Vec<Option<[Pose; 2]>>,
     /// Samples skipped in this batch (`skip_bad_frames`), with the reason.
     pub skipped: Vec<String>,
 }
@@ -222,6 +242,7 @@ impl Batch {
         self.camera_height_m.push(s.camera_height_m);
         self.ids.push((s.sequence, s.target_index));
         self.flipped.push(s.flipped);
+        self.motions_gt.push(s.motions_gt);
     }
 }
 

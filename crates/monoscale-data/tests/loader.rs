@@ -163,6 +163,56 @@ fn flip_mirrors_frames_intrinsics_and_flow_together() {
     assert!((mean_u(inv) - 2.0).abs() < 0.3);
 }
 
+/// Samples carry the true motion `T_source_target` from the frames' poses, mirrored with a
+/// flipped sample (a sideways step to the right becomes one to the left), and none when a
+/// frame has no pose.
+#[test]
+fn samples_carry_true_motions_mirrored_with_the_flip() {
+    use monoscale_geom::Pose;
+    use monoscale_geom::nalgebra::{Translation3, UnitQuaternion, Vector3};
+    let dir = tempfile::tempdir().unwrap();
+    let mut seq = write_folder(dir.path(), 4);
+    let index = seq.samples()[0];
+    let params = FarnebackParams::default();
+    let draw = |flip| AugmentDraw { flip, jitter: None };
+    let load = |seq: &Sequence, flip| {
+        load_sample(seq, 0, index, &draw(flip), FlowMode::None, &params).unwrap()
+    };
+    assert!(
+        load(&seq, false).motions_gt.is_none(),
+        "a folder has no poses"
+    );
+    // The camera steps 1 m forward and 0.2 m right per frame while yawing 0.05 rad.
+    for (k, frame) in seq.frames.iter_mut().enumerate() {
+        let k = k as f64;
+        frame.t_world_cam = Some(Pose::from_parts(
+            Translation3::new(0.2 * k, 0.0, k),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.05 * k),
+        ));
+    }
+    let pose = |p: usize| seq.frames[p].t_world_cam.unwrap();
+    let plain = load(&seq, false).motions_gt.unwrap();
+    let expected = pose(index.next).inverse() * pose(index.target);
+    let close = |a: &Pose, b: &Pose| (a.to_homogeneous() - b.to_homogeneous()).abs().max() < 1e-12;
+    assert!(
+        close(&plain[1], &expected),
+        "{:?} vs {expected:?}",
+        plain[1]
+    );
+    let previous = pose(index.previous).inverse() * pose(index.target);
+    assert!(close(&plain[0], &previous));
+    let flipped = load(&seq, true).motions_gt.unwrap();
+    let t = (plain[1].translation.vector, flipped[1].translation.vector);
+    assert!(
+        (t.1.x + t.0.x).abs() < 1e-12 && (t.1.z - t.0.z).abs() < 1e-12,
+        "{t:?}"
+    );
+    let yaw = |m: &Pose| m.rotation.scaled_axis().y;
+    assert!((yaw(&flipped[1]) + yaw(&plain[1])).abs() < 1e-12);
+    seq.frames[index.next].t_world_cam = None;
+    assert!(load(&seq, false).motions_gt.is_none());
+}
+
 #[test]
 fn jitter_changes_inputs_only() {
     let dir = tempfile::tempdir().unwrap();

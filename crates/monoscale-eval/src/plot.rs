@@ -424,12 +424,20 @@ struct CurvesFigure {
     panels: Vec<CurvePanel>,
 }
 
+impl CurvesFigure {
+    /// `(rows, columns)` of panels: two per row, one column for a single panel.
+    fn grid(&self) -> (usize, usize) {
+        let columns = self.panels.len().clamp(1, 2);
+        (self.panels.len().div_ceil(columns).max(1), columns)
+    }
+}
+
 const LINE_COLOURS: [RGBColor; 6] = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
 
 impl Figure for CurvesFigure {
     fn size(&self) -> (u32, u32) {
-        let rows = self.panels.len().div_ceil(2).max(1) as u32;
-        (1200, 60 + 320 * rows)
+        let (rows, columns) = self.grid();
+        (600 * columns as u32, 60 + 320 * rows as u32)
     }
 
     fn draw<DB: DrawingBackend>(
@@ -437,8 +445,7 @@ impl Figure for CurvesFigure {
         root: &DrawingArea<DB, Shift>,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let root = root.titled(&self.title, (FONT, 22))?;
-        let rows = self.panels.len().div_ceil(2).max(1);
-        let cells = root.split_evenly((rows, 2));
+        let cells = root.split_evenly(self.grid());
         for (cell, panel) in cells.iter().zip(&self.panels) {
             let all = || panel.lines.iter().flat_map(|(_, p)| p.iter());
             let ranges = (
@@ -571,5 +578,26 @@ mod tests {
             "sequence 09",
         );
         assert!(!dir.path().join("trajectory.png.tmp").exists());
+    }
+
+    /// A single panel fills the figure's width; more go two to a row.
+    #[test]
+    fn curve_panels_fill_their_rows() {
+        let dir = tempfile::tempdir().unwrap();
+        let panel = |name: &str| CurvePanel {
+            y_desc: name.into(),
+            lines: vec![
+                (
+                    "train".into(),
+                    (0..50).map(|i| (i as f64, (i as f64).sqrt())).collect(),
+                ),
+                ("validation".into(), vec![(10.0, 3.0), (40.0, 6.0)]),
+            ],
+        };
+        let one = plot_curves("One", "iteration", vec![panel("s")], dir.path(), "one").unwrap();
+        check_outputs(&one, (600, 380), "validation");
+        let three = vec![panel("a"), panel("b"), panel("c")];
+        let three = plot_curves("Three", "iteration", three, dir.path(), "three").unwrap();
+        check_outputs(&three, (1200, 700), "train");
     }
 }

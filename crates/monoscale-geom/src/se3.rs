@@ -74,6 +74,21 @@ pub fn se3_log(pose: &Pose) -> Vector6<f64> {
     Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
 }
 
+/// `T_a_b` as it appears in horizontally mirrored images: both camera frames see `x ↦ −x`, so
+/// the transform becomes `M T M` with `M = diag(−1, 1, 1)`, rotation `M R M` (still a proper
+/// rotation: yaw and roll change sign, pitch stays) and translation `M t`. A training sample
+/// flipped for augmentation needs its ground-truth motion mirrored with it.
+pub fn mirrored_horizontally(pose: &Pose) -> Pose {
+    let mirror = Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, 1.0));
+    let rotation = mirror * pose.rotation.to_rotation_matrix().into_inner() * mirror;
+    let rotation =
+        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(rotation));
+    Isometry3::from_parts(
+        Translation3::from(mirror * pose.translation.vector),
+        rotation,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -96,6 +111,29 @@ mod tests {
             w.y,
             w.z,
         )
+    }
+
+    /// A mirrored motion moves mirrored points: `M (T p) = T' (M p)` for random poses and
+    /// points; mirroring twice gives the pose back.
+    #[test]
+    fn mirroring_commutes_with_moving_points() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let mirror = |p: Vector3<f64>| Vector3::new(-p.x, p.y, p.z);
+        for _ in 0..100 {
+            let pose = se3_exp(&random_xi(&mut rng, 3.0));
+            let mirrored = mirrored_horizontally(&pose);
+            let p = Vector3::new(
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+            );
+            let moved_then_mirrored = mirror(pose.transform_vector(&p) + pose.translation.vector);
+            let mirrored_then_moved =
+                mirrored.transform_vector(&mirror(p)) + mirrored.translation.vector;
+            assert_relative_eq!(moved_then_mirrored, mirrored_then_moved, epsilon = 1e-9);
+            let back = mirrored_horizontally(&mirrored);
+            assert_relative_eq!(back.to_homogeneous(), pose.to_homogeneous(), epsilon = 1e-9);
+        }
     }
 
     #[test]

@@ -230,6 +230,69 @@ fn scale_terms_pull_the_scale_factor_toward_one() {
     assert!(end < 0.5 * start, "|s - 1| from {start} to {end}: {s:?}");
 }
 
+/// Pose supervision (the paper's comparison) trains stage 3 from the true motions alone, no
+/// plane net: the supervised term ends lower than in the same run with its weight at 0 (which
+/// still logs it); data without poses is refused before anything is written.
+#[test]
+fn pose_supervision_pulls_the_motion_toward_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 24);
+    let mut config = tiny();
+    config.schedule.max_iterations_per_epoch = 11;
+    let stage1 = dir.path().join("stage1");
+    train(options(Stage::DepthPose, &world, &stage1, config.clone()));
+    config.optim.lr_depth = 2e-3;
+    config.optim.lr_egomotion = 2e-3;
+    config.schedule.scaled_epochs = 3;
+    let final_term = |weight: f32, name: &str| {
+        let mut config = config.clone();
+        config.loss.pose_supervision = weight;
+        let out = dir.path().join(name);
+        let mut supervised = options(Stage::Scaled, &world, &out, config);
+        supervised.init = Some(stage1.clone());
+        supervised.scale_losses = ScaleLosses::POSE_SUPERVISION;
+        train(supervised);
+        let rows = read_iteration_rows(&out.join("metrics.jsonl")).unwrap();
+        assert!(rows.iter().all(|r| !r.terms.contains_key("depth_scaling")));
+        let term: Vec<f64> = rows.iter().map(|r| r.terms["pose_supervision"]).collect();
+        term[term.len() - 3..].iter().sum::<f64>() / 3.0
+    };
+    // A strong weight, so that 33 iterations of tiny nets show the pull.
+    let (supervised, control) = (final_term(20.0, "supervised"), final_term(0.0, "control"));
+    assert!(
+        supervised < 0.95 * control,
+        "pose supervision term at the end: {supervised} supervised, {control} without"
+    );
+
+    // The same world without its poses.
+    let bare = dir.path().join("bare");
+    copy_dir(&world, &bare);
+    std::fs::remove_dir_all(bare.join("poses")).unwrap();
+    let out = dir.path().join("refused");
+    let mut refused = options(Stage::Scaled, &bare, &out, config.clone());
+    refused.init = Some(stage1);
+    refused.scale_losses = ScaleLosses::POSE_SUPERVISION;
+    let err = match Trainer::start(refused, &device()) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains("pose") && err.contains("000000.png"), "{err}");
+    assert!(!out.exists());
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
 #[test]
 fn bad_starts_are_clear_errors_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();

@@ -5,14 +5,14 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
+use anyhow::{Context as _, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use monoscale_eval::plot::{CurvePanel, plot_curves};
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::train::{
     IterationRow, RunDir, RunSummary, ScaleLosses, Stage, TrainConfig, TrainObserver, TrainOptions,
-    Trainer, ValidationRow, read_iteration_rows,
+    Trainer, ValidationRow, read_iteration_rows, read_validation_rows,
 };
 
 /// Arguments of `monoscale train`.
@@ -43,9 +43,15 @@ pub struct TrainArgs {
     /// The plane run whose net the scaled stage uses (default: --init's, if it has one).
     #[arg(long)]
     plane: Option<PathBuf>,
-    /// Scale terms of the scaled stage: ds,ts (the paper), ds, ts, cam or none.
-    #[arg(long, default_value = "ds,ts")]
-    scale_losses: String,
+    /// Camera-height scale terms of the scaled stage: ds,ts (the paper), ds, ts, cam or none
+    /// [default: ds,ts with --scale-source camera-height, none otherwise].
+    #[arg(long)]
+    scale_losses: Option<String>,
+    /// Where the scaled stage takes the metric scale from: camera-height (the paper's
+    /// method), pose-supervision (ground-truth translations, the paper's comparison) or
+    /// stereo (not available yet).
+    #[arg(long, value_enum, default_value = "camera-height")]
+    scale_source: ScaleSourceArg,
     /// The known camera height in metres, overriding the dataset's (retraining in a new place).
     #[arg(long, allow_negative_numbers = true)]
     camera_height: Option<f64>,
@@ -55,6 +61,33 @@ pub struct TrainArgs {
     /// The device: cpu, cuda:N or wgpu.
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+/// `--scale-source`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ScaleSourceArg {
+    CameraHeight,
+    PoseSupervision,
+    Stereo,
+}
+
+/// The scale terms of `--scale-source` and `--scale-losses`: the camera-height terms
+/// (`ds,ts` unless given), or pose supervision alone.
+fn scale_terms(source: ScaleSourceArg, losses: Option<&str>) -> anyhow::Result<ScaleLosses> {
+    match (source, losses) {
+        (ScaleSourceArg::CameraHeight, losses) => {
+            Ok(ScaleLosses::parse(losses.unwrap_or("ds,ts"))?)
+        }
+        (ScaleSourceArg::PoseSupervision, None | Some("none")) => Ok(ScaleLosses::POSE_SUPERVISION),
+        (ScaleSourceArg::PoseSupervision, Some(losses)) => bail!(
+            "--scale-losses {losses} is for --scale-source camera-height; pose supervision \
+             replaces the camera-height terms"
+        ),
+        (ScaleSourceArg::Stereo, _) => bail!(
+            "--scale-source stereo is not available yet: the loader does not carry the right \
+             camera's images (use camera-height or pose-supervision)"
+        ),
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -117,18 +150,24 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         config,
         init: args.init.clone(),
         plane: args.plane.clone(),
-        scale_losses: ScaleLosses::parse(&args.scale_losses)?,
+        scale_losses: scale_terms(args.scale_source, args.scale_losses.as_deref())?,
         camera_height_m: args.camera_height,
     })
 }
 
 /// Runs `trainer` to the end of its stage with a progress bar per epoch, redrawing the
-/// training plots after each epoch.
+/// training plots after each epoch and at the end (so a finished run resumed draws them
+/// again).
 pub fn run_with_progress(trainer: &mut Trainer) -> anyhow::Result<RunSummary> {
     let mut progress = Progress::default();
     let summary = trainer.run(&mut progress);
     progress.finish();
-    Ok(summary?)
+    let summary = summary?;
+    let run = trainer.run_dir();
+    if let Err(e) = plot_training(&run.metrics_path(), &run.plots_dir()) {
+        log::warn!("training plots not written: {e:#}");
+    }
+    Ok(summary)
 }
 
 /// A progress bar per epoch, and the plots after each epoch.
@@ -214,7 +253,8 @@ impl TrainObserver for Progress {
 }
 
 /// Draws `losses.{png,svg}` (one panel per term) and `scale_factor.{png,svg}` (the paper's
-/// Fig. 3: the plane-fit factor over iterations) from `metrics.jsonl`.
+/// Fig. 3: the plane-fit factor of the training batches over iterations, and of the validation
+/// split after each epoch) from `metrics.jsonl`.
 fn plot_training(metrics: &Path, dir: &Path) -> anyhow::Result<()> {
     let rows = read_iteration_rows(metrics)?;
     let mut terms: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
@@ -246,9 +286,17 @@ fn plot_training(metrics: &Path, dir: &Path) -> anyhow::Result<()> {
         "losses",
     )?;
     if !scale.is_empty() {
+        let validation: Vec<(f64, f64)> = read_validation_rows(metrics)?
+            .iter()
+            .filter_map(|row| Some((row.iteration as f64, row.scale_mean?)))
+            .collect();
+        let mut lines = vec![("training batches".into(), scale)];
+        if !validation.is_empty() {
+            lines.push(("validation split".into(), validation));
+        }
         let panel = CurvePanel {
             y_desc: "s = h_known / h".into(),
-            lines: vec![("scale factor".into(), scale)],
+            lines,
         };
         plot_curves(
             "Scale factor",

@@ -210,6 +210,21 @@ fn bad_starts_name_the_file_or_value() {
     assert!(err.contains("--init"), "{err}");
     assert!(!out.exists(), "a failed start writes nothing");
 
+    let scaled = |extra: &[&'static str]| {
+        let mut args = vec!["train", "scaled", "--data", &data, "--out", path_str(&out)];
+        args.extend(["--config", path_str(&config)]);
+        args.extend_from_slice(extra);
+        expect_failure(&args)
+    };
+    let err = scaled(&["--scale-source", "stereo"]);
+    assert!(err.contains("stereo is not available yet"), "{err}");
+    let err = scaled(&["--scale-source", "pose-supervision", "--scale-losses", "ds"]);
+    assert!(
+        err.contains("--scale-losses ds is for --scale-source camera-height"),
+        "{err}"
+    );
+    assert!(!out.exists(), "a refused scale source writes nothing");
+
     let err = expect_failure(&["train", "depth-pose", "--resume", path_str(&out)]);
     assert!(err.contains("not a training run"), "{err}");
 }

@@ -62,8 +62,10 @@ pub struct LossConfig {
     /// Weight of the plane net's regulariser (`lambda_reg`).
     #[config(default = 0.05)]
     pub plane_regulariser: f32,
-    /// Weight of pose supervision with ground-truth poses (0: off; for the comparison).
-    #[config(default = 0.0)]
+    /// Weight of pose supervision with ground-truth poses, computed only in stage 3 with
+    /// `--scale-source pose-supervision` (the paper's comparison; 1.0 is the reference's 30
+    /// in its 30 m unit, restated for metres).
+    #[config(default = 1.0)]
     pub pose_supervision: f32,
     /// Weight of stereo left-right consistency (0: off; for the comparison).
     #[config(default = 0.0)]

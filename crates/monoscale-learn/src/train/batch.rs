@@ -2,7 +2,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 use monoscale_data::loader::Batch;
-use monoscale_geom::Intrinsics;
+use monoscale_geom::{Intrinsics, Pose};
 
 /// One batch on the device. Images are in [0, 1]; `*_inputs` are the colour-jittered copies
 /// the nets see, the others are what the losses compare.
@@ -28,6 +28,9 @@ pub struct TrainBatch {
     pub inv_k: Tensor<3>,
     /// Known camera height per sample, metres.
     pub camera_heights_m: Vec<f32>,
+    /// Ground-truth `T_source_target` for the previous and the next source, each
+    /// `[B, 4, 4]`, when every sample has one (pose supervision).
+    pub motions_gt: Option<[Tensor<3>; 2]>,
 }
 
 impl TrainBatch {
@@ -58,8 +61,30 @@ impl TrainBatch {
             k,
             inv_k,
             camera_heights_m: batch.camera_height_m.iter().map(|&h| h as f32).collect(),
+            motions_gt: motion_tensors(&batch.motions_gt, device),
         }
     }
+}
+
+/// The samples' `T_source_target` as `[B, 4, 4]` for source 0 and 1; `None` unless every
+/// sample has them.
+fn motion_tensors(motions: &[Option<[Pose; 2]>], device: &Device) -> Option<[Tensor<3>; 2]> {
+    let all: Vec<&[Pose; 2]> = motions.iter().map(Option::as_ref).collect::<Option<_>>()?;
+    if all.is_empty() {
+        return None;
+    }
+    let source = |k: usize| {
+        let data: Vec<f32> = all
+            .iter()
+            .flat_map(|m| {
+                // Row-major: nalgebra stores column-major, so read the transpose's columns.
+                let rows = m[k].to_homogeneous().transpose();
+                rows.iter().map(|&v| v as f32).collect::<Vec<_>>()
+            })
+            .collect();
+        Tensor::from_data(TensorData::new(data, [all.len(), 4, 4]), device)
+    };
+    Some([source(0), source(1)])
 }
 
 fn image_tensor(data: &[f32], shape: [usize; 4], device: &Device) -> Tensor<4> {

@@ -15,7 +15,7 @@ use crate::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
 use crate::losses::{
     LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, depth_consistency,
     depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources, photometric_error,
-    plane_consistency, plane_region_prior, plane_regulariser, pose_consistency,
+    plane_consistency, plane_region_prior, plane_regulariser, pose_consistency, pose_supervision,
     reconstruction_loss, translation_scaling_loss,
 };
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
@@ -30,6 +30,10 @@ pub struct ScaleLosses {
     pub translation_scaling: bool,
     /// The naive camera-height loss `L_cam`.
     pub camera_height: bool,
+    /// Supervision of the translation by ground-truth poses (`--scale-source
+    /// pose-supervision`, the paper's comparison), instead of the camera height.
+    #[serde(default)]
+    pub pose_supervision: bool,
 }
 
 impl ScaleLosses {
@@ -38,12 +42,21 @@ impl ScaleLosses {
         depth_scaling: false,
         translation_scaling: false,
         camera_height: false,
+        pose_supervision: false,
     };
     /// The paper's method: `L_DS` and `L_TS`.
     pub const PAPER: Self = Self {
         depth_scaling: true,
         translation_scaling: true,
         camera_height: false,
+        pose_supervision: false,
+    };
+    /// The scale from ground-truth poses: the pose-supervision term alone.
+    pub const POSE_SUPERVISION: Self = Self {
+        depth_scaling: false,
+        translation_scaling: false,
+        camera_height: false,
+        pose_supervision: true,
     };
 
     /// Parses `ds,ts`, `ds`, `ts`, `cam`, `none` (and any comma list of `ds`, `ts`, `cam`).
@@ -69,8 +82,8 @@ impl ScaleLosses {
         Ok(out)
     }
 
-    /// Whether any scale term is on (then a plane net is needed).
-    pub fn any(self) -> bool {
+    /// Whether a camera-height term is on (then a plane net is needed).
+    pub fn needs_plane(self) -> bool {
         self.depth_scaling || self.translation_scaling || self.camera_height
     }
 }
@@ -296,7 +309,7 @@ pub fn depth_pose_objective_timed(
             );
             Some(ground)
         }
-        None if scale.any() => {
+        None if scale.needs_plane() => {
             return Err(TrainError::BadValue {
                 what: "scale losses",
                 value: "without a plane net".into(),
@@ -320,6 +333,23 @@ pub fn depth_pose_objective_timed(
         if scale.camera_height {
             terms.push((LossTerm::CameraHeight, camera_height_loss(ground)));
         }
+    }
+    if scale.pose_supervision {
+        let truth = batch
+            .motions_gt
+            .as_ref()
+            .ok_or_else(|| TrainError::BadValue {
+                what: "pose supervision",
+                value: "a batch without ground-truth poses".into(),
+                expected: "data with a pose for every frame (e.g. poses/NN.txt)",
+            })?;
+        let supervision = mean_of(
+            forward
+                .iter()
+                .zip(truth)
+                .map(|(predicted, truth)| pose_supervision(predicted.clone(), truth.clone())),
+        );
+        terms.push((LossTerm::PoseSupervision, supervision));
     }
     let terms = LossTerms::new(loss, epoch, terms, &device);
     phase_done(StepPhase::ScaleLosses, std::slice::from_ref(&terms.total));
@@ -381,7 +411,8 @@ mod tests {
         assert_eq!(ScaleLosses::parse("ds,ts").unwrap(), ScaleLosses::PAPER);
         assert_eq!(ScaleLosses::parse("none").unwrap(), ScaleLosses::NONE);
         let cam = ScaleLosses::parse("cam").unwrap();
-        assert!(cam.camera_height && !cam.depth_scaling && cam.any());
+        assert!(cam.camera_height && !cam.depth_scaling && cam.needs_plane());
+        assert!(!ScaleLosses::POSE_SUPERVISION.needs_plane());
         let err = ScaleLosses::parse("ds,xx").unwrap_err().to_string();
         assert!(err.contains("ds,xx") && err.contains("ds,ts"), "{err}");
     }

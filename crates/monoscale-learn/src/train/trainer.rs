@@ -181,6 +181,7 @@ impl Trainer {
             &options.config,
             options.stage,
             options.camera_height_m,
+            options.scale_losses.pose_supervision,
         )?;
         let nets = seeded_initial_nets(&options, device)?
             .with_batch_norm_mode(options.stage, &options.config);
@@ -214,7 +215,13 @@ impl Trainer {
         let run = RunDir::new(root);
         let (info, config) = run.open()?;
         let data = DataSource::parse(&info.data)?;
-        let (train, validation) = loaders(&data, &config, info.stage, info.camera_height_m)?;
+        let (train, validation) = loaders(
+            &data,
+            &config,
+            info.stage,
+            info.camera_height_m,
+            info.scale_losses.pose_supervision,
+        )?;
         let (nets, progress) = match run.latest_checkpoint()? {
             Some(dir) => (
                 checkpoint_nets(&dir, info.stage, &config, device)?,
@@ -668,6 +675,7 @@ fn validation_value(stage: Stage, terms: &LossTerms, loss: &LossConfig) -> f32 {
             LossTerm::DepthScaling,
             LossTerm::TranslationScaling,
             LossTerm::CameraHeight,
+            LossTerm::PoseSupervision,
         ]
         .into_iter()
         .filter_map(|term| value(term).map(|v| loss.base_weight(term) * v))
@@ -688,12 +696,14 @@ fn mean_scale(plane: &GroundPlane) -> Option<f64> {
     (!kept.is_empty()).then(|| kept.iter().sum::<f64>() / kept.len() as f64)
 }
 
-/// The training and validation loaders of a stage.
+/// The training and validation loaders of a stage; `needs_poses` (pose supervision) checks
+/// that every frame of the data has a ground-truth pose.
 fn loaders(
     data: &DataSource,
     config: &TrainConfig,
     stage: Stage,
     camera_height_m: Option<f64>,
+    needs_poses: bool,
 ) -> Result<(Loader, Option<Loader>), TrainError> {
     let opened = data.open(
         config.model.height,
@@ -707,6 +717,19 @@ fn loaders(
             value: format!("{data:?}"),
             expected: "at least one training sequence",
         });
+    }
+    if needs_poses {
+        let sequences = opened.train.iter().chain(&opened.validation);
+        for seq in sequences {
+            if let Some(frame) = seq.frames.iter().find(|f| f.t_world_cam.is_none()) {
+                return Err(TrainError::BadValue {
+                    what: "pose supervision",
+                    value: format!("{} has no pose", frame.path.display()),
+                    expected: "a ground-truth pose for every frame (KITTI odometry \
+                               poses/NN.txt, the synthetic world's poses)",
+                });
+            }
+        }
     }
     let (batch_size, flow_mode) = match stage {
         Stage::Plane => (config.data.plane_batch_size, FlowMode::None),
@@ -849,7 +872,7 @@ fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainEr
                 }
                 None => dir.clone(),
             };
-            let plane = if options.scale_losses.any()
+            let plane = if options.scale_losses.needs_plane()
                 || checkpoint_paths::<PlaneNet>(&plane_dir).1.is_file()
             {
                 if !checkpoint_paths::<PlaneNet>(&plane_dir).1.is_file() {

@@ -81,6 +81,7 @@ fn scale_losses_label(losses: ScaleLosses) -> String {
         (losses.depth_scaling, "DS"),
         (losses.translation_scaling, "TS"),
         (losses.camera_height, "L_cam"),
+        (losses.pose_supervision, "pose supervision"),
     ]
     .into_iter()
     .filter_map(|(on, name)| on.then_some(name))
