@@ -123,14 +123,34 @@ pub fn open_kitti_odometry(
         }
     }
 
-    Sequence::new(
+    // The other colour camera (2 <-> 3), where it holds the same frame, is the stereo partner.
+    let partner = 5 - camera;
+    let partner_dir = seq_dir.join(format!("image_{partner}"));
+    let mut has_partner = false;
+    if partner_dir.is_dir() {
+        for frame in &mut frames {
+            if let Some(name) = frame.path.file_name() {
+                let path = partner_dir.join(name);
+                frame.stereo_path = path.is_file().then_some(path);
+                has_partner |= frame.stereo_path.is_some();
+            }
+        }
+    }
+
+    let mut seq = Sequence::new(
         format!("kitti_odometry/{sequence:02}/image_{camera}"),
         image_dir,
         frames,
         intrinsics,
         KITTI_CAMERA_HEIGHT_M,
         options,
-    )
+    )?;
+    let q = calib.projections[partner as usize];
+    if has_partner && q[(0, 0)] > 0.0 {
+        // Both centres in camera 0, along x: -P[0, 3] / P[0, 0] (rectified, as above).
+        seq.stereo_offset_m = Some(-q[(0, 3)] / q[(0, 0)] + p[(0, 3)] / p[(0, 0)]);
+    }
+    Ok(seq)
 }
 
 /// Opens every `(sequence, camera)` combination, in that order.

@@ -59,10 +59,23 @@ pub struct Sample {
     /// Ground-truth `T_source_target` for the previous and the next source, from the frames'
     /// poses (mirrored with the images when `flipped`); `None` when a frame has no pose.
     pub motions_gt: Option<[Pose; 2]>,
+    /// The target seen by the stereo partner camera, when asked for and the data has it.
+    pub stereo: Option<StereoView>,
+}
+
+/// A target frame as the rectified stereo partner camera saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoView {
+    /// The partner's image, planar RGB in [0, 1], flipped with the sample.
+    pub image: ImageF32,
+    /// The partner's position along the target camera's +x axis, metres. Mirroring a sample
+    /// puts the partner on the other side, so a flipped sample has the offset negated.
+    pub offset_m: f64,
 }
 
 /// Loads sample `index` of `seq` with augmentation `draw`: frames are flipped first, flows are
 /// computed on the (flipped) un-jittered frames, and jitter touches only the input copies.
+/// `stereo` also loads the target's stereo partner image, where the data has one.
 pub fn load_sample(
     seq: &Sequence,
     sequence: usize,
@@ -70,6 +83,7 @@ pub fn load_sample(
     draw: &AugmentDraw,
     flow_mode: FlowMode,
     flow: &FarnebackParams,
+    stereo: bool,
 ) -> Result<Sample, DataError> {
     let load = |p: usize| -> Result<RgbImage, DataError> {
         let img = seq.load_frame(p)?;
@@ -81,6 +95,20 @@ pub fn load_sample(
     };
     let target = load(index.target)?;
     let sources = [load(index.previous)?, load(index.next)?];
+    let stereo = match (stereo, seq.stereo_offset_m) {
+        (true, Some(offset_m)) => seq.load_stereo_frame(index.target)?.map(|img| {
+            let img = if draw.flip {
+                image::imageops::flip_horizontal(&img)
+            } else {
+                img
+            };
+            StereoView {
+                image: ImageF32::from_rgb8(&img),
+                offset_m: if draw.flip { -offset_m } else { offset_m },
+            }
+        }),
+        _ => None,
+    };
     let (w, h) = (target.width() as usize, target.height() as usize);
     let (flows, inverse_flows) = match flow_mode {
         FlowMode::None => (None, None),
@@ -126,6 +154,7 @@ pub fn load_sample(
         camera_height_m: seq.camera_height_m,
         flipped: draw.flip,
         motions_gt: motions_from_poses(seq, index, draw.flip),
+        stereo,
     })
 }
 
@@ -215,6 +244,8 @@ pub struct Batch {
     pub flipped: Vec<bool>,
     /// Ground-truth `T_source_target` (previous, next) per sample, where the data has poses.
     pub motions_gt: Vec<Option<[Pose; 2]>>,
+    /// The target's stereo partner view per sample, where asked for and present.
+    pub stereo: Vec<Option<StereoView>>,
     /// Samples skipped in this batch (`skip_bad_frames`), with the reason.
     pub skipped: Vec<String>,
 }
@@ -243,6 +274,7 @@ impl Batch {
         self.ids.push((s.sequence, s.target_index));
         self.flipped.push(s.flipped);
         self.motions_gt.push(s.motions_gt);
+        self.stereo.push(s.stereo);
     }
 }
 
@@ -267,6 +299,8 @@ pub struct LoaderConfig {
     pub flow: FarnebackParams,
     /// Skip samples whose frames fail to load (with a warning) instead of failing the batch.
     pub skip_bad_frames: bool,
+    /// Also load each target's stereo partner image (stereo supervision).
+    pub stereo: bool,
 }
 
 impl Default for LoaderConfig {
@@ -281,6 +315,7 @@ impl Default for LoaderConfig {
             flow_mode: FlowMode::Forward,
             flow: FarnebackParams::default(),
             skip_bad_frames: false,
+            stereo: false,
         }
     }
 }
@@ -371,6 +406,7 @@ impl Loader {
             &draw,
             self.config.flow_mode,
             &self.config.flow,
+            self.config.stereo,
         )
     }
 

@@ -28,6 +28,9 @@ pub struct Frame {
     pub t_world_cam: Option<Pose>,
     /// Ground-truth depth map (16-bit PNG, metres x 256, 0 = no measurement), when present.
     pub depth_path: Option<PathBuf>,
+    /// The same instant seen by the rectified stereo partner camera, when the dataset has one
+    /// (its offset is [`Sequence::stereo_offset_m`]).
+    pub stereo_path: Option<PathBuf>,
     /// Frames of one segment are consecutive in time; a skipped bad frame starts a new
     /// segment so that no sample spans the gap.
     pub segment: usize,
@@ -42,6 +45,7 @@ impl Frame {
             timestamp_s: None,
             t_world_cam: None,
             depth_path: None,
+            stereo_path: None,
             segment: 0,
         }
     }
@@ -137,6 +141,9 @@ pub struct Sequence {
     pub skipped: Vec<SkippedFrame>,
     /// When set, only frames with these dataset indices are sample targets (split files).
     pub targets: Option<BTreeSet<usize>>,
+    /// Where the stereo partner camera of [`Frame::stereo_path`] sits: metres along this
+    /// camera's +x axis (positive: to the right), rectified, same intrinsics.
+    pub stereo_offset_m: Option<f64>,
     /// How frame files become images.
     pub decoder: Arc<dyn FrameDecoder>,
 }
@@ -271,6 +278,7 @@ impl Sequence {
             camera_height_m,
             skipped,
             targets: None,
+            stereo_offset_m: None,
             decoder,
         })
     }
@@ -311,21 +319,37 @@ impl Sequence {
     /// Decodes frame `position` and resizes it to the training resolution; a frame whose size
     /// differs from the sequence's is an error naming the file.
     pub fn load_frame(&self, position: usize) -> Result<RgbImage, DataError> {
-        let frame = self
-            .frames
-            .get(position)
-            .ok_or_else(|| DataError::Invalid {
-                what: "frame position",
-                message: format!(
-                    "{position} is past the {} frames of {}",
-                    self.frames.len(),
-                    self.name
-                ),
-            })?;
-        let rgb = self.decoder.decode(&frame.path)?;
+        let path = &self.frame_at(position)?.path;
+        self.load_image(path)
+    }
+
+    /// The stereo partner's image of the frame at `position` at the training resolution;
+    /// `None` when the frame has none.
+    pub fn load_stereo_frame(&self, position: usize) -> Result<Option<RgbImage>, DataError> {
+        match &self.frame_at(position)?.stereo_path {
+            Some(path) => self.load_image(path).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    fn frame_at(&self, position: usize) -> Result<&Frame, DataError> {
+        self.frames.get(position).ok_or_else(|| DataError::Invalid {
+            what: "frame position",
+            message: format!(
+                "{position} is past the {} frames of {}",
+                self.frames.len(),
+                self.name
+            ),
+        })
+    }
+
+    /// Decodes `path` (a frame of this sequence, or its stereo partner), checks its size
+    /// against the sequence's and resizes it to the training resolution.
+    fn load_image(&self, path: &Path) -> Result<RgbImage, DataError> {
+        let rgb = self.decoder.decode(path)?;
         if rgb.dimensions() != self.native_size {
             return Err(DataError::SizeMismatch {
-                path: frame.path.clone(),
+                path: path.to_path_buf(),
                 first: self.frames[0].path.clone(),
                 expected_w: self.native_size.0,
                 expected_h: self.native_size.1,

@@ -138,8 +138,26 @@ fn flip_mirrors_frames_intrinsics_and_flow_together() {
         flip: true,
         jitter: None,
     };
-    let a = load_sample(&seq, 0, index, &plain, FlowMode::ForwardAndInverse, &params).unwrap();
-    let b = load_sample(&seq, 0, index, &flip, FlowMode::ForwardAndInverse, &params).unwrap();
+    let a = load_sample(
+        &seq,
+        0,
+        index,
+        &plain,
+        FlowMode::ForwardAndInverse,
+        &params,
+        false,
+    )
+    .unwrap();
+    let b = load_sample(
+        &seq,
+        0,
+        index,
+        &flip,
+        FlowMode::ForwardAndInverse,
+        &params,
+        false,
+    )
+    .unwrap();
     assert_eq!(b.target, a.target.flipped_horizontally());
     assert_eq!(b.sources[1], a.sources[1].flipped_horizontally());
     // Pixel u becomes W - 1 - u, and so does the principal point.
@@ -176,7 +194,7 @@ fn samples_carry_true_motions_mirrored_with_the_flip() {
     let params = FarnebackParams::default();
     let draw = |flip| AugmentDraw { flip, jitter: None };
     let load = |seq: &Sequence, flip| {
-        load_sample(seq, 0, index, &draw(flip), FlowMode::None, &params).unwrap()
+        load_sample(seq, 0, index, &draw(flip), FlowMode::None, &params, false).unwrap()
     };
     assert!(
         load(&seq, false).motions_gt.is_none(),
@@ -231,6 +249,7 @@ fn jitter_changes_inputs_only() {
         &draw,
         FlowMode::Forward,
         &FarnebackParams::default(),
+        false,
     )
     .unwrap();
     let p = load_sample(
@@ -240,6 +259,7 @@ fn jitter_changes_inputs_only() {
         &AugmentParams::none().draw(5),
         FlowMode::Forward,
         &FarnebackParams::default(),
+        false,
     )
     .unwrap();
     assert_eq!(j.target, p.target);

@@ -4,8 +4,12 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use monoscale_data::augment::AugmentDraw;
 use monoscale_data::depth::read_depth_png;
+use monoscale_data::flow::FarnebackParams;
+use monoscale_data::image_buf::ImageF32;
 use monoscale_data::kitti_odometry::open_kitti_odometry;
+use monoscale_data::loader::{FlowMode, load_sample};
 use monoscale_data::sample::SequenceOptions;
 use monoscale_data::synth::{
     DatasetManifest, DatasetOptions, SynthError, World, WorldConfig, open_synthetic, write_dataset,
@@ -154,6 +158,31 @@ fn kitti_odometry_reader_reads_the_dataset_unchanged() {
         let image = image::open(&frame.path).unwrap().into_rgb8();
         assert_eq!(image, world.render_right(i).unwrap());
     }
+
+    // Each camera's stereo partner is the other: frame by frame, at ± the baseline.
+    let b = opts.world.stereo_baseline_m;
+    assert!((left.stereo_offset_m.unwrap() - b).abs() < 1e-9);
+    assert!((right.stereo_offset_m.unwrap() + b).abs() < 1e-9);
+    for (l, r) in left.frames.iter().zip(&right.frames) {
+        assert_eq!(l.stereo_path.as_ref(), Some(&r.path));
+        assert_eq!(r.stereo_path.as_ref(), Some(&l.path));
+    }
+    // A sample loads its target's partner view when asked, mirrored with a flip (which also
+    // moves the partner to the other side).
+    let index = left.samples()[0];
+    let params = FarnebackParams::default();
+    let load = |flip, stereo| {
+        let draw = AugmentDraw { flip, jitter: None };
+        load_sample(&left, 0, index, &draw, FlowMode::None, &params, stereo).unwrap()
+    };
+    assert!(load(false, false).stereo.is_none());
+    let plain = load(false, true).stereo.unwrap();
+    let partner = ImageF32::from_rgb8(&right.load_frame(index.target).unwrap());
+    assert_eq!(plain.image, partner);
+    assert!((plain.offset_m - b).abs() < 1e-9);
+    let flipped = load(true, true).stereo.unwrap();
+    assert_eq!(flipped.image, partner.flipped_horizontally());
+    assert!((flipped.offset_m + b).abs() < 1e-9);
 }
 
 #[test]

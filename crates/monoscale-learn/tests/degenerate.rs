@@ -118,7 +118,7 @@ fn assert_all_terms_finite(inputs: &Inputs) {
                 depth_t.clone(),
                 k,
                 inv_k,
-                0.54,
+                &[0.54],
                 config.ssim_weight,
             ),
         ),
@@ -186,7 +186,7 @@ fn zero_pose_is_finite() {
     assert_all_terms_finite(&inputs);
     // And the stereo transform of a zero baseline is the identity.
     let device = Device::flex();
-    let eye: f32 = (stereo_transform(0.0, 1, &device)
+    let eye: f32 = (stereo_transform(&[0.0], &device)
         - Tensor::<2>::eye(4, &device).unsqueeze::<3>())
     .abs()
     .max()

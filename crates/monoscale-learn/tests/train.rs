@@ -5,17 +5,27 @@
 use std::path::{Path, PathBuf};
 
 use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::TensorData;
 use burn::tensor::{Device, Tensor};
+use monoscale_data::augment::AugmentParams;
+use monoscale_data::depth::read_depth_png;
+use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
 use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
 use monoscale_learn::checkpoint::load_checkpoint;
+use monoscale_learn::losses::stereo_consistency;
 use monoscale_learn::nets::DepthNet;
 use monoscale_learn::train::{
-    RunDir, ScaleLosses, Silent, Stage, TrainConfig, TrainOptions, Trainer, read_iteration_rows,
-    read_validation_rows,
+    DataSource, RunDir, ScaleLosses, Silent, Stage, TrainBatch, TrainConfig, TrainOptions, Trainer,
+    read_iteration_rows, read_validation_rows,
 };
 
 /// A 3-sequence world (train, validation, test) of `frames` frames at 64 x 128.
 fn tiny_world(dir: &Path, frames: usize) -> PathBuf {
+    tiny_world_with(dir, frames, false)
+}
+
+/// [`tiny_world`], with the right camera's images too when `stereo`.
+fn tiny_world_with(dir: &Path, frames: usize, stereo: bool) -> PathBuf {
     let root = dir.join("world");
     let options = DatasetOptions {
         out_dir: root.clone(),
@@ -23,6 +33,7 @@ fn tiny_world(dir: &Path, frames: usize) -> PathBuf {
             width: 128,
             height: 64,
             frames,
+            stereo,
             ..WorldConfig::default()
         },
         sequences: 3,
@@ -230,46 +241,69 @@ fn scale_terms_pull_the_scale_factor_toward_one() {
     assert!(end < 0.5 * start, "|s - 1| from {start} to {end}: {s:?}");
 }
 
-/// Pose supervision (the paper's comparison) trains stage 3 from the true motions alone, no
-/// plane net: the supervised term ends lower than in the same run with its weight at 0 (which
-/// still logs it); data without poses is refused before anything is written.
-#[test]
-fn pose_supervision_pulls_the_motion_toward_the_truth() {
-    let dir = tempfile::tempdir().unwrap();
-    let world = tiny_world(dir.path(), 24);
+/// Stage 3 from a fresh stage-1 run on `world` with the scale term `scale` at `weight` (set
+/// by `set_weight`) and at 0 (which still logs it): the term's mean over the last 3
+/// iterations of each run.
+fn scale_term_with_and_without(
+    dir: &Path,
+    world: &Path,
+    scale: ScaleLosses,
+    term: &str,
+    weight: f32,
+    set_weight: fn(&mut TrainConfig, f32),
+) -> (f64, f64) {
     let mut config = tiny();
     config.schedule.max_iterations_per_epoch = 11;
-    let stage1 = dir.path().join("stage1");
-    train(options(Stage::DepthPose, &world, &stage1, config.clone()));
+    let stage1 = dir.join("stage1");
+    train(options(Stage::DepthPose, world, &stage1, config.clone()));
     config.optim.lr_depth = 2e-3;
     config.optim.lr_egomotion = 2e-3;
     config.schedule.scaled_epochs = 3;
     let final_term = |weight: f32, name: &str| {
         let mut config = config.clone();
-        config.loss.pose_supervision = weight;
-        let out = dir.path().join(name);
-        let mut supervised = options(Stage::Scaled, &world, &out, config);
-        supervised.init = Some(stage1.clone());
-        supervised.scale_losses = ScaleLosses::POSE_SUPERVISION;
-        train(supervised);
+        set_weight(&mut config, weight);
+        let out = dir.join(name);
+        let mut run = options(Stage::Scaled, world, &out, config);
+        run.init = Some(stage1.clone());
+        run.scale_losses = scale;
+        train(run);
         let rows = read_iteration_rows(&out.join("metrics.jsonl")).unwrap();
         assert!(rows.iter().all(|r| !r.terms.contains_key("depth_scaling")));
-        let term: Vec<f64> = rows.iter().map(|r| r.terms["pose_supervision"]).collect();
-        term[term.len() - 3..].iter().sum::<f64>() / 3.0
+        let values: Vec<f64> = rows.iter().map(|r| r.terms[term]).collect();
+        values[values.len() - 3..].iter().sum::<f64>() / 3.0
     };
+    (final_term(weight, "weighted"), final_term(0.0, "control"))
+}
+
+/// Pose supervision (the paper's comparison) trains stage 3 from the true motions alone, no
+/// plane net: the supervised term ends lower than in the same run with its weight at 0; data
+/// without poses is refused before anything is written.
+#[test]
+fn pose_supervision_pulls_the_motion_toward_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 24);
     // A strong weight, so that 33 iterations of tiny nets show the pull.
-    let (supervised, control) = (final_term(20.0, "supervised"), final_term(0.0, "control"));
+    let (supervised, control) = scale_term_with_and_without(
+        dir.path(),
+        &world,
+        ScaleLosses::POSE_SUPERVISION,
+        "pose_supervision",
+        20.0,
+        |c, w| c.loss.pose_supervision = w,
+    );
     assert!(
         supervised < 0.95 * control,
         "pose supervision term at the end: {supervised} supervised, {control} without"
     );
+    let stage1 = dir.path().join("stage1");
+    let config = tiny();
 
     // The same world without its poses.
     let bare = dir.path().join("bare");
     copy_dir(&world, &bare);
     std::fs::remove_dir_all(bare.join("poses")).unwrap();
     let out = dir.path().join("refused");
-    let mut refused = options(Stage::Scaled, &bare, &out, config.clone());
+    let mut refused = options(Stage::Scaled, &bare, &out, config);
     refused.init = Some(stage1);
     refused.scale_losses = ScaleLosses::POSE_SUPERVISION;
     let err = match Trainer::start(refused, &device()) {
@@ -277,6 +311,110 @@ fn pose_supervision_pulls_the_motion_toward_the_truth() {
         Err(e) => e.to_string(),
     };
     assert!(err.contains("pose") && err.contains("000000.png"), "{err}");
+    assert!(!out.exists());
+}
+
+/// Stereo (the paper's other comparison) from the loader to the loss: on real batches of a
+/// stereo world, plain and flipped, the stereo term with the exact depth is below the term
+/// with the depth halved or doubled (so images, offsets and their signs under a flip agree);
+/// a stage-3 run logs the term and no camera-height term; a world without a right camera is
+/// refused before anything is written.
+#[test]
+fn stereo_batches_agree_with_the_exact_depth_and_train() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world_with(dir.path(), 8, true);
+    let opened = DataSource::Synthetic(world.clone())
+        .open(64, 128, None, false)
+        .unwrap();
+    let plain = Device::flex();
+    for flip_prob in [0.0, 1.0] {
+        let config = LoaderConfig {
+            batch_size: 3,
+            workers: 1,
+            flow_mode: FlowMode::None,
+            augment: AugmentParams {
+                flip_prob,
+                ..AugmentParams::none()
+            },
+            stereo: true,
+            ..LoaderConfig::default()
+        };
+        let loader = Loader::new(opened.train.clone(), config).unwrap();
+        let batch = loader.epoch(0).next().unwrap().unwrap();
+        assert!(batch.flipped.iter().all(|&f| f == (flip_prob == 1.0)));
+        let depth: Vec<f32> = batch
+            .ids
+            .iter()
+            .zip(&batch.flipped)
+            .flat_map(|(&(seq, index), &flipped)| {
+                let frame = &opened.train[seq].frames[index];
+                let map = read_depth_png(frame.depth_path.as_ref().unwrap()).unwrap();
+                let mut rows: Vec<Vec<f32>> = map
+                    .depth_m
+                    .chunks(map.width)
+                    .map(|row| {
+                        row.iter()
+                            .map(|&d| if d > 0.0 { d } else { 200.0 })
+                            .collect()
+                    })
+                    .collect();
+                if flipped {
+                    rows.iter_mut().for_each(|row| row.reverse());
+                }
+                rows.concat()
+            })
+            .collect();
+        let train_batch = TrainBatch::from_batch(&batch, &plain);
+        let stereo = train_batch.stereo.as_ref().expect("stereo views");
+        let depth = Tensor::<4>::from_data(TensorData::new(depth, [3, 1, 64, 128]), &plain);
+        let term = |scale: f32| -> f32 {
+            stereo_consistency(
+                train_batch.targets.clone(),
+                stereo.images.clone(),
+                depth.clone().mul_scalar(scale),
+                train_batch.k.clone(),
+                train_batch.inv_k.clone(),
+                &stereo.offsets_m,
+                0.85,
+            )
+            .into_scalar()
+        };
+        let (exact, half, double) = (term(1.0), term(0.5), term(2.0));
+        assert!(
+            exact < 0.8 * half && exact < 0.8 * double,
+            "flip {flip_prob}: exact {exact}, half {half}, double {double}"
+        );
+    }
+
+    let mut config = tiny();
+    config.schedule.max_iterations_per_epoch = 4;
+    let stage1 = dir.path().join("stage1");
+    train(options(Stage::DepthPose, &world, &stage1, config.clone()));
+    let stage3 = dir.path().join("stage3");
+    let mut stereo = options(Stage::Scaled, &world, &stage3, config.clone());
+    stereo.init = Some(stage1.clone());
+    stereo.scale_losses = ScaleLosses::STEREO;
+    train(stereo);
+    let rows = read_iteration_rows(&stage3.join("metrics.jsonl")).unwrap();
+    assert!(rows.iter().all(|r| r.terms.contains_key("stereo")));
+    assert!(
+        rows.iter()
+            .all(|r| !r.terms.contains_key("translation_scaling"))
+    );
+
+    let mono = tiny_world_with(&dir.path().join("mono"), 8, false);
+    let out = dir.path().join("refused");
+    let mut refused = options(Stage::Scaled, &mono, &out, config);
+    refused.init = Some(stage1);
+    refused.scale_losses = ScaleLosses::STEREO;
+    let err = match Trainer::start(refused, &device()) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        err.contains("stereo") && err.contains("000000.png"),
+        "{err}"
+    );
     assert!(!out.exists());
 }
 

@@ -281,7 +281,7 @@ fn stereo_consistency_is_small_with_the_true_baseline_and_depth() {
             image_tensor(&target().depth_filled(), 1, &device).mul_scalar(depth_scale),
             k.clone(),
             inv_k.clone(),
-            baseline,
+            &[baseline],
             0.85,
         )
         .into_scalar()

@@ -188,6 +188,7 @@ impl Batches {
                 flow_mode: FlowMode::ForwardAndInverse,
                 flow: config.data.flow,
                 skip_bad_frames: config.data.skip_bad_frames,
+                stereo: false,
             },
         )?;
         if loader.len() < size {

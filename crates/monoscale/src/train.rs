@@ -48,8 +48,8 @@ pub struct TrainArgs {
     #[arg(long)]
     scale_losses: Option<String>,
     /// Where the scaled stage takes the metric scale from: camera-height (the paper's
-    /// method), pose-supervision (ground-truth translations, the paper's comparison) or
-    /// stereo (not available yet).
+    /// method), pose-supervision (ground-truth poses) or stereo (the rectified partner
+    /// camera's images and known baseline): the paper's comparisons.
     #[arg(long, value_enum, default_value = "camera-height")]
     scale_source: ScaleSourceArg,
     /// The known camera height in metres, overriding the dataset's (retraining in a new place).
@@ -79,13 +79,10 @@ fn scale_terms(source: ScaleSourceArg, losses: Option<&str>) -> anyhow::Result<S
             Ok(ScaleLosses::parse(losses.unwrap_or("ds,ts"))?)
         }
         (ScaleSourceArg::PoseSupervision, None | Some("none")) => Ok(ScaleLosses::POSE_SUPERVISION),
-        (ScaleSourceArg::PoseSupervision, Some(losses)) => bail!(
+        (ScaleSourceArg::Stereo, None | Some("none")) => Ok(ScaleLosses::STEREO),
+        (_, Some(losses)) => bail!(
             "--scale-losses {losses} is for --scale-source camera-height; pose supervision \
-             replaces the camera-height terms"
-        ),
-        (ScaleSourceArg::Stereo, _) => bail!(
-            "--scale-source stereo is not available yet: the loader does not carry the right \
-             camera's images (use camera-height or pose-supervision)"
+             and stereo replace the camera-height terms"
         ),
     }
 }

@@ -217,7 +217,7 @@ fn bad_starts_name_the_file_or_value() {
         expect_failure(&args)
     };
     let err = scaled(&["--scale-source", "stereo"]);
-    assert!(err.contains("stereo is not available yet"), "{err}");
+    assert!(err.contains("stereo") && err.contains("has none"), "{err}");
     let err = scaled(&["--scale-source", "pose-supervision", "--scale-losses", "ds"]);
     assert!(
         err.contains("--scale-losses ds is for --scale-source camera-height"),

@@ -2,7 +2,7 @@
 //! (and source depth) at those locations: the view synthesis every photometric loss rests on.
 
 use burn::tensor::ops::{GridSampleOptions, GridSamplePaddingMode, InterpolateMode};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use super::camera::{MIN_PROJECTION_DEPTH_M, backproject, project};
 use super::se3::transform_points;
@@ -95,20 +95,20 @@ pub fn warp(
     (sample(source_image, &reprojection), reprojection.valid)
 }
 
-/// `T_right_left` of a rectified stereo pair whose right camera sits `baseline_m` metres along
-/// the left camera's +x axis: `p_right = p_left - (baseline_m, 0, 0)`.
+/// `T_partner_camera` per sample of a rectified stereo pair whose partner camera sits
+/// `offsets_m[i]` metres along the camera's +x axis (positive: the partner is to the right,
+/// as KITTI's camera 3 is of camera 2): `p_partner = p - (offset, 0, 0)`.
 ///
 /// # Shapes
-/// Returns `[batch, 4, 4]`.
-pub fn stereo_transform(baseline_m: f32, batch: usize, device: &Device) -> Tensor<3> {
-    Tensor::<3>::from_floats(
-        [[
-            [1.0, 0.0, 0.0, -baseline_m],
-            [0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ]],
-        device,
-    )
-    .expand([batch, 4, 4])
+/// Returns `[offsets_m.len(), 4, 4]`.
+pub fn stereo_transform(offsets_m: &[f32], device: &Device) -> Tensor<3> {
+    let data: Vec<f32> = offsets_m
+        .iter()
+        .flat_map(|&offset| {
+            [
+                1.0, 0.0, 0.0, -offset, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            ]
+        })
+        .collect();
+    Tensor::from_data(TensorData::new(data, [offsets_m.len(), 4, 4]), device)
 }

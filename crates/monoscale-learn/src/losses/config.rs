@@ -67,8 +67,10 @@ pub struct LossConfig {
     /// in its 30 m unit, restated for metres).
     #[config(default = 1.0)]
     pub pose_supervision: f32,
-    /// Weight of stereo left-right consistency (0: off; for the comparison).
-    #[config(default = 0.0)]
+    /// Weight of stereo consistency with the rectified partner camera, computed only in stage
+    /// 3 with `--scale-source stereo` (the paper's comparison; the reference's 0.4, a
+    /// photometric term and so the same in any unit).
+    #[config(default = 0.4)]
     pub stereo: f32,
 }
 

@@ -20,24 +20,24 @@ pub fn pose_supervision(t_source_target: Tensor<3>, t_source_target_gt: Tensor<3
         .mean()
 }
 
-/// Stereo left-right consistency: the right image warped into the left view through the left
-/// depth and the known `T_right_left` ([`stereo_transform`]), scored by [`photometric_error`]
-/// over the valid pixels. Metric by construction, since the baseline is in metres.
+/// Stereo consistency: the partner camera's image warped into this camera's view through
+/// this camera's depth and the known `T_partner_camera` ([`stereo_transform`], one offset per
+/// sample), scored by [`photometric_error`] over the valid pixels. Metric by construction,
+/// since the offsets are in metres.
 ///
 /// # Shapes
-/// `left`, `right` `[B, C, H, W]`, `depth_left_m` `[B, 1, H, W]`, `k`, `inv_k` `[B, 3, 3]`;
-/// returns `[1]`.
+/// `image`, `partner` `[B, C, H, W]`, `depth_m` `[B, 1, H, W]`, `k`, `inv_k` `[B, 3, 3]`,
+/// `offsets_m` `B` values; returns `[1]`.
 pub fn stereo_consistency(
-    left: Tensor<4>,
-    right: Tensor<4>,
-    depth_left_m: Tensor<4>,
+    image: Tensor<4>,
+    partner: Tensor<4>,
+    depth_m: Tensor<4>,
     k: Tensor<3>,
     inv_k: Tensor<3>,
-    baseline_m: f32,
+    offsets_m: &[f32],
     ssim_weight: f32,
 ) -> Tensor<1> {
-    let [b, _, _, _] = left.dims();
-    let t_right_left = stereo_transform(baseline_m, b, &left.device());
-    let (warped, valid) = warp(right, depth_left_m, t_right_left, k, inv_k);
-    masked_mean(photometric_error(left, warped, ssim_weight), valid)
+    let t_partner_camera = stereo_transform(offsets_m, &image.device());
+    let (warped, valid) = warp(partner, depth_m, t_partner_camera, k, inv_k);
+    masked_mean(photometric_error(image, warped, ssim_weight), valid)
 }

@@ -1,7 +1,7 @@
 //! A loader batch (plain arrays) as the tensors one training step reads.
 
 use burn::tensor::{Device, Tensor, TensorData};
-use monoscale_data::loader::Batch;
+use monoscale_data::loader::{Batch, StereoView};
 use monoscale_geom::{Intrinsics, Pose};
 
 /// One batch on the device. Images are in [0, 1]; `*_inputs` are the colour-jittered copies
@@ -31,6 +31,17 @@ pub struct TrainBatch {
     /// Ground-truth `T_source_target` for the previous and the next source, each
     /// `[B, 4, 4]`, when every sample has one (pose supervision).
     pub motions_gt: Option<[Tensor<3>; 2]>,
+    /// The targets seen by the stereo partner camera, when every sample has them.
+    pub stereo: Option<StereoBatch>,
+}
+
+/// The stereo partner's view of a batch's targets.
+#[derive(Debug, Clone)]
+pub struct StereoBatch {
+    /// The partner images, `[B, 3, H, W]` in [0, 1].
+    pub images: Tensor<4>,
+    /// Per sample, the partner's position along the target camera's +x axis, metres.
+    pub offsets_m: Vec<f32>,
 }
 
 impl TrainBatch {
@@ -62,6 +73,7 @@ impl TrainBatch {
             inv_k,
             camera_heights_m: batch.camera_height_m.iter().map(|&h| h as f32).collect(),
             motions_gt: motion_tensors(&batch.motions_gt, device),
+            stereo: stereo_batch(&batch.stereo, [b, 3, h, w], device),
         }
     }
 }
@@ -85,6 +97,26 @@ fn motion_tensors(motions: &[Option<[Pose; 2]>], device: &Device) -> Option<[Ten
         Tensor::from_data(TensorData::new(data, [all.len(), 4, 4]), device)
     };
     Some([source(0), source(1)])
+}
+
+/// The samples' stereo views on `device`; `None` unless every sample has one.
+fn stereo_batch(
+    views: &[Option<StereoView>],
+    shape: [usize; 4],
+    device: &Device,
+) -> Option<StereoBatch> {
+    let views: Vec<&StereoView> = views.iter().map(Option::as_ref).collect::<Option<_>>()?;
+    if views.is_empty() {
+        return None;
+    }
+    let data: Vec<f32> = views
+        .iter()
+        .flat_map(|v| v.image.data.iter().copied())
+        .collect();
+    Some(StereoBatch {
+        images: image_tensor(&data, shape, device),
+        offsets_m: views.iter().map(|v| v.offset_m as f32).collect(),
+    })
 }
 
 fn image_tensor(data: &[f32], shape: [usize; 4], device: &Device) -> Tensor<4> {

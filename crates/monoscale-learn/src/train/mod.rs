@@ -16,7 +16,7 @@ mod run_dir;
 mod source;
 mod trainer;
 
-pub use batch::{TrainBatch, intrinsics_tensors};
+pub use batch::{StereoBatch, TrainBatch, intrinsics_tensors};
 pub use config::{DataConfig, ModelConfig, OptimConfig, PRESETS, ScheduleConfig, TrainConfig};
 pub use error::TrainError;
 pub use metrics::{IterationRow, ValidationRow, read_iteration_rows, read_validation_rows};

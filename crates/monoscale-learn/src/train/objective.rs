@@ -16,7 +16,7 @@ use crate::losses::{
     LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, depth_consistency,
     depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources, photometric_error,
     plane_consistency, plane_region_prior, plane_regulariser, pose_consistency, pose_supervision,
-    reconstruction_loss, translation_scaling_loss,
+    reconstruction_loss, stereo_consistency, translation_scaling_loss,
 };
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::{GroundPlane, fit_ground_plane};
@@ -34,6 +34,10 @@ pub struct ScaleLosses {
     /// pose-supervision`, the paper's comparison), instead of the camera height.
     #[serde(default)]
     pub pose_supervision: bool,
+    /// Stereo consistency with the target's rectified partner camera (`--scale-source
+    /// stereo`, the paper's other comparison), instead of the camera height.
+    #[serde(default)]
+    pub stereo: bool,
 }
 
 impl ScaleLosses {
@@ -43,6 +47,7 @@ impl ScaleLosses {
         translation_scaling: false,
         camera_height: false,
         pose_supervision: false,
+        stereo: false,
     };
     /// The paper's method: `L_DS` and `L_TS`.
     pub const PAPER: Self = Self {
@@ -50,6 +55,7 @@ impl ScaleLosses {
         translation_scaling: true,
         camera_height: false,
         pose_supervision: false,
+        stereo: false,
     };
     /// The scale from ground-truth poses: the pose-supervision term alone.
     pub const POSE_SUPERVISION: Self = Self {
@@ -57,6 +63,15 @@ impl ScaleLosses {
         translation_scaling: false,
         camera_height: false,
         pose_supervision: true,
+        stereo: false,
+    };
+    /// The scale from a stereo rig's known baseline: the stereo-consistency term alone.
+    pub const STEREO: Self = Self {
+        depth_scaling: false,
+        translation_scaling: false,
+        camera_height: false,
+        pose_supervision: false,
+        stereo: true,
     };
 
     /// Parses `ds,ts`, `ds`, `ts`, `cam`, `none` (and any comma list of `ds`, `ts`, `cam`).
@@ -320,7 +335,10 @@ pub fn depth_pose_objective_timed(
     };
     if let Some(ground) = &plane_fit {
         if scale.depth_scaling {
-            terms.push((LossTerm::DepthScaling, depth_scaling_loss(depth_t, ground)));
+            terms.push((
+                LossTerm::DepthScaling,
+                depth_scaling_loss(depth_t.clone(), ground),
+            ));
         }
         if scale.translation_scaling {
             let ts = mean_of(
@@ -350,6 +368,23 @@ pub fn depth_pose_objective_timed(
                 .map(|(predicted, truth)| pose_supervision(predicted.clone(), truth.clone())),
         );
         terms.push((LossTerm::PoseSupervision, supervision));
+    }
+    if scale.stereo {
+        let stereo = batch.stereo.as_ref().ok_or_else(|| TrainError::BadValue {
+            what: "stereo",
+            value: "a batch without stereo partner images".into(),
+            expected: "data with a stereo partner for every frame",
+        })?;
+        let term = stereo_consistency(
+            batch.targets.clone(),
+            stereo.images.clone(),
+            depth_t,
+            k.clone(),
+            inv_k.clone(),
+            &stereo.offsets_m,
+            ssim,
+        );
+        terms.push((LossTerm::Stereo, term));
     }
     let terms = LossTerms::new(loss, epoch, terms, &device);
     phase_done(StepPhase::ScaleLosses, std::slice::from_ref(&terms.total));

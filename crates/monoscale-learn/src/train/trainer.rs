@@ -10,6 +10,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
+use monoscale_data::sample::Frame;
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{IterationRow, MetricsWriter, ValidationRow, truncate_metrics};
@@ -181,7 +182,7 @@ impl Trainer {
             &options.config,
             options.stage,
             options.camera_height_m,
-            options.scale_losses.pose_supervision,
+            options.scale_losses,
         )?;
         let nets = seeded_initial_nets(&options, device)?
             .with_batch_norm_mode(options.stage, &options.config);
@@ -220,7 +221,7 @@ impl Trainer {
             &config,
             info.stage,
             info.camera_height_m,
-            info.scale_losses.pose_supervision,
+            info.scale_losses,
         )?;
         let (nets, progress) = match run.latest_checkpoint()? {
             Some(dir) => (
@@ -676,6 +677,7 @@ fn validation_value(stage: Stage, terms: &LossTerms, loss: &LossConfig) -> f32 {
             LossTerm::TranslationScaling,
             LossTerm::CameraHeight,
             LossTerm::PoseSupervision,
+            LossTerm::Stereo,
         ]
         .into_iter()
         .filter_map(|term| value(term).map(|v| loss.base_weight(term) * v))
@@ -696,15 +698,21 @@ fn mean_scale(plane: &GroundPlane) -> Option<f64> {
     (!kept.is_empty()).then(|| kept.iter().sum::<f64>() / kept.len() as f64)
 }
 
-/// The training and validation loaders of a stage; `needs_poses` (pose supervision) checks
-/// that every frame of the data has a ground-truth pose.
+/// The training and validation loaders of a stage. Stage 3's `scale` terms say what else the
+/// data must have, which is checked here for every frame: ground-truth poses for pose
+/// supervision, a stereo partner image for stereo.
 fn loaders(
     data: &DataSource,
     config: &TrainConfig,
     stage: Stage,
     camera_height_m: Option<f64>,
-    needs_poses: bool,
+    scale: ScaleLosses,
 ) -> Result<(Loader, Option<Loader>), TrainError> {
+    let scale = if stage == Stage::Scaled {
+        scale
+    } else {
+        ScaleLosses::NONE
+    };
     let opened = data.open(
         config.model.height,
         config.model.width,
@@ -718,17 +726,40 @@ fn loaders(
             expected: "at least one training sequence",
         });
     }
-    if needs_poses {
-        let sequences = opened.train.iter().chain(&opened.validation);
-        for seq in sequences {
-            if let Some(frame) = seq.frames.iter().find(|f| f.t_world_cam.is_none()) {
-                return Err(TrainError::BadValue {
-                    what: "pose supervision",
-                    value: format!("{} has no pose", frame.path.display()),
-                    expected: "a ground-truth pose for every frame (KITTI odometry \
-                               poses/NN.txt, the synthetic world's poses)",
-                });
-            }
+    for seq in opened.train.iter().chain(&opened.validation) {
+        let missing =
+            |what: &'static str, has: fn(&Frame) -> bool, expected: &'static str| match seq
+                .frames
+                .iter()
+                .find(|f| !has(f))
+            {
+                Some(frame) => Err(TrainError::BadValue {
+                    what,
+                    value: format!("{} has none", frame.path.display()),
+                    expected,
+                }),
+                None => Ok(()),
+            };
+        if scale.pose_supervision {
+            missing(
+                "pose supervision",
+                |f| f.t_world_cam.is_some(),
+                "a ground-truth pose for every frame (KITTI odometry poses/NN.txt, the \
+                 synthetic world's poses)",
+            )?;
+        }
+        if scale.stereo {
+            let partner = |f: &Frame| f.stereo_path.is_some();
+            missing(
+                "stereo",
+                if seq.stereo_offset_m.is_some() {
+                    partner
+                } else {
+                    |_| false
+                },
+                "a stereo partner image for every frame (KITTI odometry image_2 and image_3 \
+                 with calib.txt, a synthetic world written with --stereo)",
+            )?;
         }
     }
     let (batch_size, flow_mode) = match stage {
@@ -745,6 +776,7 @@ fn loaders(
         flow_mode,
         flow: config.data.flow,
         skip_bad_frames: config.data.skip_bad_frames,
+        stereo: scale.stereo,
     };
     let train = Loader::new(opened.train, base)?;
     let validation = if opened.validation.is_empty() {

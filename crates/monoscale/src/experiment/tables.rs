@@ -82,6 +82,7 @@ fn scale_losses_label(losses: ScaleLosses) -> String {
         (losses.translation_scaling, "TS"),
         (losses.camera_height, "L_cam"),
         (losses.pose_supervision, "pose supervision"),
+        (losses.stereo, "stereo"),
     ]
     .into_iter()
     .filter_map(|(on, name)| on.then_some(name))
