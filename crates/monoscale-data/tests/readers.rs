@@ -102,6 +102,14 @@ fn kitti_odometry_reads_both_cameras_with_scaled_intrinsics_poses_and_depth() {
     let t3 = cam3.frames[0].t_world_cam.unwrap().translation.vector;
     assert!((t3.x - 337.2877 / 718.856).abs() < 1e-12);
     assert!(cam3.frames.iter().all(|f| f.depth_path.is_none()));
+    // Each camera's stereo partner is the other, at KITTI's 0.54 m baseline from calib.txt.
+    let baseline = (337.2877 + 45.38225) / 718.856;
+    assert!((cam2.stereo_offset_m.unwrap() - baseline).abs() < 1e-12);
+    assert!((cam3.stereo_offset_m.unwrap() + baseline).abs() < 1e-12);
+    assert_eq!(
+        cam2.frames[1].stereo_path.as_ref(),
+        Some(&cam3.frames[1].path)
+    );
 }
 
 #[test]
