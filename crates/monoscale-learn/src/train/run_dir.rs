@@ -62,6 +62,9 @@ pub struct Progress {
     pub consecutive_bad_steps: usize,
     /// The lowest validation loss so far.
     pub best_validation: Option<f64>,
+    /// The lowest validation reconstruction term so far (stage 3's guard on `best`).
+    #[serde(default)]
+    pub lowest_reconstruction: Option<f64>,
 }
 
 impl Progress {
@@ -73,6 +76,7 @@ impl Progress {
         bad_steps: 0,
         consecutive_bad_steps: 0,
         best_validation: None,
+        lowest_reconstruction: None,
     };
 }
 

@@ -328,13 +328,22 @@ impl Trainer {
                 }
             }
             drop(batch_iter);
-            let (loss, scale_mean) = self.validate(epoch)?;
-            let best = match (loss, self.progress.best_validation) {
-                (Some(l), Some(b)) => l < b,
-                (Some(_), None) => true,
-                // Without a validation split the newest nets are the best there are.
-                (None, _) => true,
+            let scores = self.validate(epoch)?;
+            let (loss, scale_mean) = (scores.value, scores.scale_mean);
+            let lowest = match (self.progress.lowest_reconstruction, scores.reconstruction) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
             };
+            self.progress.lowest_reconstruction = lowest;
+            let eligible =
+                stage != Stage::Scaled || keeps_reconstruction(scores.reconstruction, lowest);
+            let best = eligible
+                && match (loss, self.progress.best_validation) {
+                    (Some(l), Some(b)) => l < b,
+                    (Some(_), None) => true,
+                    // Without a validation split the newest nets are the best there are.
+                    (None, _) => true,
+                };
             if best {
                 self.progress.best_validation = loss.or(self.progress.best_validation);
                 self.write_nets("best", false, false)?;
@@ -538,11 +547,11 @@ impl Trainer {
         }
     }
 
-    /// The validation loss (and mean scale factor) over the validation split, nets in eval
-    /// mode on the plain device.
-    fn validate(&self, epoch: usize) -> Result<(Option<f64>, Option<f64>), TrainError> {
+    /// The validation scores over the validation split, nets in eval mode on the plain
+    /// device.
+    fn validate(&self, epoch: usize) -> Result<ValidationScores, TrainError> {
         let Some(loader) = &self.validation else {
-            return Ok((None, None));
+            return Ok(ValidationScores::default());
         };
         let device = self.device.clone().inner();
         let limit = match self.config.schedule.validation_batches {
@@ -550,6 +559,7 @@ impl Trainer {
             n => n,
         };
         let (mut loss_sum, mut scale_sum, mut n, mut n_scale) = (0.0, 0.0, 0usize, 0usize);
+        let (mut reconstruction_sum, mut n_reconstruction) = (0.0, 0usize);
         for batch in loader.epoch(0).take(limit) {
             let batch = batch?;
             if batch.len == 0 {
@@ -562,13 +572,24 @@ impl Trainer {
                 loss_sum += f64::from(value);
                 n += 1;
             }
+            if let Some(r) = terms.get(LossTerm::Reconstruction) {
+                let r: f32 = r.into_scalar();
+                if r.is_finite() {
+                    reconstruction_sum += f64::from(r);
+                    n_reconstruction += 1;
+                }
+            }
             if let Some(s) = plane.as_ref().and_then(mean_scale) {
                 scale_sum += s;
                 n_scale += 1;
             }
         }
         let mean = |sum: f64, count: usize| (count > 0).then(|| sum / count as f64);
-        Ok((mean(loss_sum, n), mean(scale_sum, n_scale)))
+        Ok(ValidationScores {
+            value: mean(loss_sum, n),
+            reconstruction: mean(reconstruction_sum, n_reconstruction),
+            scale_mean: mean(scale_sum, n_scale),
+        })
     }
 
     /// Writes the newest checkpoint (nets, optimiser states, progress).
@@ -604,6 +625,32 @@ impl Trainer {
             write_progress(dir, &progress)
         })
     }
+}
+
+/// Stage 3 keeps no epoch as `best` whose validation reconstruction is more than this much
+/// above the run's lowest so far: a run that collapses toward a static world (translations
+/// near zero, depth at its maximum) scores its translation-scaling term as nearly solved, but
+/// its reconstruction gives it away (docs/architecture.md, "Validation and best").
+const SCALED_RECONSTRUCTION_TOLERANCE: f64 = 0.10;
+
+/// Whether stage 3 may keep an epoch whose validation reconstruction is `reconstruction` as
+/// `best`, `lowest` being the run's lowest so far (this epoch's included).
+fn keeps_reconstruction(reconstruction: Option<f64>, lowest: Option<f64>) -> bool {
+    match (reconstruction, lowest) {
+        (Some(r), Some(l)) => r <= l * (1.0 + SCALED_RECONSTRUCTION_TOLERANCE),
+        _ => true,
+    }
+}
+
+/// Means over the validation split (`None` without one).
+#[derive(Debug, Clone, Copy, Default)]
+struct ValidationScores {
+    /// What epochs are compared by ([`validation_value`]).
+    value: Option<f64>,
+    /// The reconstruction term.
+    reconstruction: Option<f64>,
+    /// The plane-fit scale factor, when a plane net takes part.
+    scale_mean: Option<f64>,
 }
 
 /// The learning rates of one epoch.
@@ -1020,6 +1067,20 @@ fn adam(config: &TrainConfig) -> FusedAdamConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The demo's stage-3 epochs (validation reconstruction 0.0788, 0.0790, 0.0821) may all
+    /// be kept; a fourth at 0.111, and a collapsed translation-scaling-only run's at twice the
+    /// lowest, may not.
+    #[test]
+    fn stage_three_never_keeps_a_collapsed_epoch() {
+        let lowest = Some(0.0788);
+        for r in [0.0788, 0.0790, 0.0821] {
+            assert!(keeps_reconstruction(Some(r), lowest), "{r}");
+        }
+        assert!(!keeps_reconstruction(Some(0.111), lowest));
+        assert!(!keeps_reconstruction(Some(0.16), lowest));
+        assert!(keeps_reconstruction(None, None));
+    }
 
     /// Stage 3 compares epochs by reconstruction plus its scale terms at their base weights;
     /// stage 1 by reconstruction alone; stage 2 by its whole loss.
