@@ -628,9 +628,10 @@ impl Trainer {
 }
 
 /// Stage 3 keeps no epoch as `best` whose validation reconstruction is more than this much
-/// above the run's lowest so far: a run that collapses toward a static world (translations
-/// near zero, depth at its maximum) scores its translation-scaling term as nearly solved, but
-/// its reconstruction gives it away (docs/architecture.md, "Validation and best").
+/// above the run's lowest so far: a run that collapses (depth at its maximum everywhere) can
+/// score its translation-scaling term, which is in metres and shrinks with the translations,
+/// as nearly solved, but its reconstruction gives it away (docs/architecture.md, "Validation
+/// and best").
 const SCALED_RECONSTRUCTION_TOLERANCE: f64 = 0.10;
 
 /// Whether stage 3 may keep an epoch whose validation reconstruction is `reconstruction` as
