@@ -21,7 +21,7 @@ use monoscale_learn::train::TrainConfig;
 use serde_json::json;
 
 use crate::bench::{cpu_model, load_average};
-use crate::eval_run::open_sequence;
+use crate::eval_run::ScoringData;
 use crate::infer::{BATCH, InferArgs, infer_to_folder};
 
 /// Options of `monoscale bench infer`.
@@ -184,7 +184,9 @@ fn time_nets(
     size: (usize, usize),
     end_to_end_s: f64,
 ) -> anyhow::Result<Times> {
-    let seq = open_sequence(world, size, Some(0))?.sequence;
+    let seq = ScoringData::open(world)?
+        .open_sequence(size, Some(0))?
+        .sequence;
     let images: Vec<ImageF32> = (0..seq.frames.len())
         .map(|p| Ok(ImageF32::from_rgb8(&seq.load_frame(p)?)))
         .collect::<anyhow::Result<_>>()?;

@@ -15,7 +15,7 @@ use super::UnscaledRuns;
 use super::plan::DemoPlan;
 use super::report::{Check, exact_depth_scores};
 use super::stages::train_scaled;
-use crate::eval_run::{ALL_FRAMES, RunEvaluation, evaluate_model};
+use crate::eval_run::{ALL_FRAMES, RunEvaluation, ScoringData, evaluate_model};
 
 /// The `--scale-losses` values of the ablation, in the order of the table. The first is the
 /// paper's (the demo's scaled model).
@@ -65,6 +65,7 @@ pub fn run(
     (device, train_device): (&Device, &Device),
 ) -> anyhow::Result<Vec<AblationRow>> {
     let mut rows = vec![AblationRow::new(CHOICES[0], paper.1)?];
+    let world_data = ScoringData::open(world)?;
     for choice in &CHOICES[1..] {
         let run = out.join("ablation").join(choice.replace(',', "-"));
         eprintln!("ablation: stage 3 with --scale-losses {choice}");
@@ -77,7 +78,7 @@ pub fn run(
             train_device,
         )?;
         let model = RunModel::load(&run, device)?;
-        let e = evaluate_model(&model, &run, world, None, ALL_FRAMES)
+        let e = evaluate_model(&model, &run, &world_data, None, ALL_FRAMES)
             .with_context(|| format!("scoring the ablation run {}", run.display()))?;
         rows.push(AblationRow::new(choice, &e)?);
     }

@@ -23,7 +23,7 @@ use monoscale_geom::write_kitti_poses;
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 
-use crate::eval_run::{ALL_FRAMES, evaluate_model};
+use crate::eval_run::{ALL_FRAMES, ScoringData, evaluate_model};
 use plan::DemoPlan;
 use report::{DemoReport, ModelReport};
 
@@ -91,15 +91,16 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let unscaled_model =
         RunModel::load(&unscaled_runs.depth_pose, &device)?.with_plane_of(&unscaled_runs.plane)?;
     let scaled_model = RunModel::load(&scaled_run, &device)?;
+    let world_data = ScoringData::open(&world)?;
     let unscaled = evaluate_model(
         &unscaled_model,
         &unscaled_runs.depth_pose,
-        &world,
+        &world_data,
         None,
         ALL_FRAMES,
     )
     .context("scoring the unscaled model")?;
-    let scaled = evaluate_model(&scaled_model, &scaled_run, &world, None, ALL_FRAMES)
+    let scaled = evaluate_model(&scaled_model, &scaled_run, &world_data, None, ALL_FRAMES)
         .context("scoring the scaled model")?;
     for (name, evaluation) in [("unscaled", &unscaled), ("scaled", &scaled)] {
         if let Some(odometry) = &evaluation.odometry {

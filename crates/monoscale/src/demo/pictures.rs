@@ -12,7 +12,7 @@ use monoscale_eval::plot::{CurvePanel, plot_curves, plot_trajectories};
 use monoscale_learn::infer::RunModel;
 use serde::Serialize;
 
-use crate::eval_run::{RunEvaluation, open_sequence};
+use crate::eval_run::{RunEvaluation, ScoringData};
 
 /// The pictures, as paths relative to the output folder (for `report.md`).
 #[derive(Debug, Clone, Serialize)]
@@ -108,7 +108,9 @@ fn draw_frame(
     scaled_model: &RunModel,
 ) -> anyhow::Result<usize> {
     let (h, w) = scaled_model.size();
-    let seq = open_sequence(world, (h, w), None)?.sequence;
+    let seq = ScoringData::open(world)?
+        .open_sequence((h, w), None)?
+        .sequence;
     let frame = seq
         .frames
         .get(position)

@@ -6,6 +6,7 @@
 //! data has poses), over segments sized for the data (KITTI's 100–800 m, or a fifth of that
 //! for the synthetic world's short drives).
 
+mod data;
 mod motion;
 
 use std::path::{Path, PathBuf};
@@ -14,19 +15,16 @@ use anyhow::{Context as _, bail};
 use clap::Args;
 use monoscale_data::depth::read_depth_png;
 use monoscale_data::image_buf::ImageF32;
-use monoscale_data::kitti_odometry::open_kitti_odometry;
-use monoscale_data::resize::Resolution;
-use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
-use monoscale_data::synth::{DatasetManifest, open_synthetic};
 use monoscale_eval::{
-    DepthMap, DepthOptions, DepthReport, DepthScaling, KITTI_SEGMENT_LENGTHS_M, ScaleFactorRow,
-    evaluate_depth_maps, scale_factor_stats,
+    DepthMap, DepthOptions, DepthReport, DepthScaling, ScaleFactorRow, evaluate_depth_maps,
+    scale_factor_stats,
 };
 use monoscale_geom::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 use serde::Serialize;
 
+pub use data::ScoringData;
 pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M, score_trajectory};
 
 /// `max_frames` for scoring every frame of the sequence.
@@ -105,7 +103,8 @@ pub struct RunEvaluation {
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let device = args.device.parse::<DeviceSpec>()?.device()?;
     let model = load_model(&args.run, args.plane.as_deref(), &device)?;
-    let evaluation = evaluate_model(&model, &args.run, &args.data, args.sequence, args.frames)?;
+    let data = ScoringData::open(&args.data)?;
+    let evaluation = evaluate_model(&model, &args.run, &data, args.sequence, args.frames)?;
     println!("{}", serde_json::to_string_pretty(&evaluation)?);
     Ok(())
 }
@@ -124,17 +123,18 @@ pub fn load_model(
     })
 }
 
-/// Scores the nets of `model` (labelled `run` in the result) on `sequence` of the dataset at
-/// `data` (see [`open_sequence`]), at most `max_frames` frames ([`ALL_FRAMES`]: all).
+/// Scores the nets of `model` (labelled `run` in the result) on `sequence` of `data` (see
+/// [`ScoringData::open_sequence`]), at most `max_frames` frames ([`ALL_FRAMES`]: all).
 pub fn evaluate_model(
     model: &RunModel,
     run: &Path,
-    data: &Path,
+    data: &ScoringData,
     sequence: Option<u32>,
     max_frames: usize,
 ) -> anyhow::Result<RunEvaluation> {
     let (h, w) = model.size();
-    let opened = open_sequence(data, (h, w), sequence)?;
+    let opened = data.open_sequence((h, w), sequence)?;
+    let root = data.path();
     let (number, seq) = (opened.number, &opened.sequence);
     let count = match max_frames {
         0 => seq.frames.len(),
@@ -148,10 +148,10 @@ pub fn evaluate_model(
         bail!(
             "{}: sequence {number:02} has exact depth for {with_depth} of {count} frames: all \
              or none",
-            data.display()
+            root.display()
         );
     }
-    let ground_dir = data.join("ground").join(format!("{number:02}"));
+    let ground_dir = root.join("ground").join(format!("{number:02}"));
     let with_ground = ground_dir.is_dir();
     let (mut pairs, mut factors) = (Vec::with_capacity(count), Vec::new());
     let (mut dnet, mut ransac) = (Vec::with_capacity(count), Vec::with_capacity(count));
@@ -245,7 +245,7 @@ pub fn evaluate_model(
     let depth_ransac = rescaled_depth(&pairs, &ransac)?;
     let stats = scale_factor_stats(&frame_scales).ok();
     let (scale_mean, scale_std) = (stats.as_ref().map(|s| s.mean), stats.map(|s| s.std));
-    let gt_poses = data.join("poses").join(format!("{number:02}.txt"));
+    let gt_poses = root.join("poses").join(format!("{number:02}.txt"));
     let odometry = match gt_poses.is_file() {
         true => motion::evaluate_motion(model, seq, count, &gt_poses, &dnet, &opened.segments_m)?,
         false => None,
@@ -266,84 +266,6 @@ pub fn evaluate_model(
         scale_std,
         frame_scales,
         odometry,
-    })
-}
-
-/// A sequence opened for scoring, with what its data implies for the odometry.
-pub struct OpenedSequence {
-    /// Its number.
-    pub number: u32,
-    /// Its frames at the nets' size.
-    pub sequence: Sequence,
-    /// The segment lengths its odometry is scored over, metres.
-    pub segments_m: Vec<f64>,
-}
-
-/// Opens `sequence` of the dataset at `data` at the nets' `(height, width)`: a synthetic world
-/// (its `world.toml` must say that size; the default sequence is its first test sequence) or
-/// a KITTI odometry root (`sequences/NN`; the sequence must be given).
-pub fn open_sequence(
-    data: &Path,
-    (h, w): (usize, usize),
-    sequence: Option<u32>,
-) -> anyhow::Result<OpenedSequence> {
-    let options = SequenceOptions {
-        resolution: Resolution {
-            width: w as u32,
-            height: h as u32,
-        },
-        skip_bad_frames: false,
-        check: FrameCheck::Header,
-        camera_height_m: None,
-    };
-    let manifest_path = data.join("world.toml");
-    if !manifest_path.is_file() {
-        if !data.join("sequences").is_dir() {
-            bail!(
-                "{}: neither a synthetic world (world.toml) nor a KITTI odometry root \
-                 (sequences/NN)",
-                data.display()
-            );
-        }
-        let number = sequence.with_context(|| {
-            format!(
-                "{}: a KITTI odometry root: give the sequence",
-                data.display()
-            )
-        })?;
-        return Ok(OpenedSequence {
-            number,
-            sequence: open_kitti_odometry(data, number, 2, &options)?,
-            segments_m: KITTI_SEGMENT_LENGTHS_M.to_vec(),
-        });
-    }
-    let manifest = DatasetManifest::read(&manifest_path)?;
-    if (
-        manifest.world.height as usize,
-        manifest.world.width as usize,
-    ) != (h, w)
-    {
-        bail!(
-            "{}: the world is {}x{}, the run's nets take {h}x{w}: render it at the run's size",
-            manifest_path.display(),
-            manifest.world.width,
-            manifest.world.height
-        );
-    }
-    let number = match sequence {
-        Some(n) => n,
-        None => manifest
-            .split
-            .test
-            .first()
-            .context("the dataset has no test sequence: give --sequence")?
-            .parse()
-            .context("test sequence name")?,
-    };
-    Ok(OpenedSequence {
-        number,
-        sequence: open_synthetic(data, number, 2, &options)?,
-        segments_m: SEGMENT_LENGTHS_M.to_vec(),
     })
 }
 

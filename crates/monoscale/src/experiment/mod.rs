@@ -6,7 +6,6 @@
 //! evaluation per run and sequence; the tables only arrange them in the paper's rows and
 //! columns and print them as markdown (or JSON), and `--out` writes markdown, CSV and JSON.
 
-mod data;
 mod tables;
 
 use std::collections::BTreeMap;
@@ -19,8 +18,7 @@ use monoscale_eval::{Alignment, ResultTable};
 use monoscale_geom::{Trajectory, read_kitti_poses, read_trajectory, write_atomic};
 use monoscale_learn::device::DeviceSpec;
 
-use crate::eval_run::{RunEvaluation, evaluate_model, load_model, score_trajectory};
-use data::ExperimentData;
+use crate::eval_run::{RunEvaluation, ScoringData, evaluate_model, load_model, score_trajectory};
 use tables::ExternalScore;
 
 /// Which of the paper's tables to make.
@@ -156,7 +154,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     if !args.trajectories.is_empty() && args.experiment != Experiment::Vo {
         bail!("--trajectory rows belong to the vo table (Table IV)");
     }
-    let data = ExperimentData::open(&args.data)?;
+    let data = ScoringData::open(&args.data)?;
     let sequences = chosen_sequences(args.experiment, &args.sequences, &data)?;
     let externals = args
         .trajectories
@@ -167,7 +165,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let scored = score_runs(
         &specs,
         args.plane.as_deref(),
-        &args.data,
+        &data,
         &sequences,
         args.frames,
         args.experiment,
@@ -197,7 +195,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
 fn chosen_sequences(
     experiment: Experiment,
     given: &[u32],
-    data: &ExperimentData,
+    data: &ScoringData,
 ) -> anyhow::Result<Vec<u32>> {
     let sequences = if given.is_empty() {
         data.default_sequences()?
@@ -231,7 +229,7 @@ fn chosen_sequences(
 fn score_runs(
     specs: &[RunSpec],
     plane: Option<&Path>,
-    data: &Path,
+    data: &ScoringData,
     sequences: &[u32],
     max_frames: usize,
     experiment: Experiment,
@@ -269,7 +267,7 @@ fn score_runs(
 
 /// Parses `LABEL=SEQUENCE:FILE` and reads the file (KITTI or TUM); TUM timestamps become the
 /// frames of the sequence's `times.txt` they fall on.
-fn read_external(text: &str, data: &ExperimentData) -> anyhow::Result<ExternalTrajectory> {
+fn read_external(text: &str, data: &ScoringData) -> anyhow::Result<ExternalTrajectory> {
     let expected = "expected LABEL=SEQUENCE:FILE, e.g. orb-slam2=05:orb05.txt";
     let (label, rest) = text
         .split_once('=')
@@ -305,7 +303,7 @@ fn read_external(text: &str, data: &ExperimentData) -> anyhow::Result<ExternalTr
 /// least-squares scale alignment.
 fn score_external(
     external: &ExternalTrajectory,
-    data: &ExperimentData,
+    data: &ScoringData,
     sequences: &[u32],
 ) -> anyhow::Result<ExternalScore> {
     if !sequences.contains(&external.sequence) {
@@ -377,7 +375,7 @@ mod tests {
         let seq = dir.path().join("sequences/05");
         std::fs::create_dir_all(&seq).unwrap();
         std::fs::write(seq.join("times.txt"), "0.0\n0.1036\n0.2072\n").unwrap();
-        let data = ExperimentData::open(dir.path()).unwrap();
+        let data = ScoringData::open(dir.path()).unwrap();
         let tum = dir.path().join("orb.tum");
         std::fs::write(&tum, "0.0 0 0 0 0 0 0 1\n0.2072 0 0 1 0 0 0 1\n").unwrap();
         let spec = format!("orb=5:{}", tum.display());

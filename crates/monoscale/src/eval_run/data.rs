@@ -1,20 +1,33 @@
-//! What the tables are scored on: a synthetic world (exact depth, road and poses) or a KITTI
-//! odometry root (poses only), and what that implies: the default sequences, the segment
-//! lengths of the odometry, the sentence that names the data in each table, and the frame of
-//! each timestamp of an outside TUM trajectory.
+//! What runs are scored on: a synthetic world (exact depth, road and poses) or a KITTI
+//! odometry root (poses only), told apart once, and what that implies: the sequences opened
+//! at the nets' size, the default sequences, the segment lengths of the odometry, the
+//! sentence that names the data in a table, and the frame of each timestamp of an outside TUM
+//! trajectory.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
-use monoscale_data::kitti_odometry::read_times;
-use monoscale_data::synth::DatasetManifest;
+use monoscale_data::kitti_odometry::{open_kitti_odometry, read_times};
+use monoscale_data::resize::Resolution;
+use monoscale_data::sample::{FrameCheck, Sequence, SequenceOptions};
+use monoscale_data::synth::{DatasetManifest, open_synthetic};
 use monoscale_eval::KITTI_SEGMENT_LENGTHS_M;
 use monoscale_geom::frames_at_times;
 
-use crate::eval_run::SEGMENT_LENGTHS_M;
+use super::SEGMENT_LENGTHS_M;
 
-/// The dataset behind a table.
-pub enum ExperimentData {
+/// A sequence opened for scoring, with what its data implies for the odometry.
+pub struct OpenedSequence {
+    /// Its number.
+    pub number: u32,
+    /// Its frames at the nets' size.
+    pub sequence: Sequence,
+    /// The segment lengths its odometry is scored over, metres.
+    pub segments_m: Vec<f64>,
+}
+
+/// The dataset runs are scored on.
+pub enum ScoringData {
     /// A world written by `monoscale synth`.
     Synthetic {
         /// Its folder.
@@ -29,7 +42,7 @@ pub enum ExperimentData {
     },
 }
 
-impl ExperimentData {
+impl ScoringData {
     /// Opens `path`: a synthetic world by its `world.toml`, else a KITTI odometry root by its
     /// `sequences/` folder.
     pub fn open(path: &Path) -> anyhow::Result<Self> {
@@ -49,6 +62,62 @@ impl ExperimentData {
             "{}: neither a synthetic world (world.toml) nor a KITTI odometry root (sequences/NN)",
             path.display()
         )
+    }
+
+    /// Opens `sequence` at the nets' `(height, width)`: for a synthetic world its
+    /// `world.toml` must say that size and the default is its first test sequence; KITTI needs
+    /// the sequence (camera 2).
+    pub fn open_sequence(
+        &self,
+        (h, w): (usize, usize),
+        sequence: Option<u32>,
+    ) -> anyhow::Result<OpenedSequence> {
+        let options = SequenceOptions {
+            resolution: Resolution {
+                width: w as u32,
+                height: h as u32,
+            },
+            skip_bad_frames: false,
+            check: FrameCheck::Header,
+            camera_height_m: None,
+        };
+        let number = match (sequence, self.default_sequences()?.first()) {
+            (Some(n), _) => n,
+            (None, Some(&n)) => n,
+            (None, None) => match self {
+                Self::Synthetic { .. } => {
+                    bail!("the dataset has no test sequence: give --sequence")
+                }
+                Self::KittiOdometry { path } => bail!(
+                    "{}: a KITTI odometry root: give the sequence",
+                    path.display()
+                ),
+            },
+        };
+        let sequence = match self {
+            Self::Synthetic { path, manifest } => {
+                let world = (
+                    manifest.world.height as usize,
+                    manifest.world.width as usize,
+                );
+                if world != (h, w) {
+                    bail!(
+                        "{}: the world is {}x{}, the run's nets take {h}x{w}: render it at the \
+                         run's size",
+                        path.join("world.toml").display(),
+                        manifest.world.width,
+                        manifest.world.height
+                    );
+                }
+                open_synthetic(path, number, 2, &options)?
+            }
+            Self::KittiOdometry { path } => open_kitti_odometry(path, number, 2, &options)?,
+        };
+        Ok(OpenedSequence {
+            number,
+            sequence,
+            segments_m: self.segments_m().to_vec(),
+        })
     }
 
     /// The folder.
