@@ -140,6 +140,23 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
     if let Some(epochs) = args.epochs {
         stage.set_epochs(&mut config, epochs);
     }
+    let scale_losses = scale_terms(args.scale_source, args.scale_losses.as_deref())?;
+    let weights = [
+        (
+            scale_losses.pose_supervision,
+            config.loss.pose_supervision,
+            "pose_supervision",
+        ),
+        (scale_losses.stereo, config.loss.stereo, "stereo"),
+    ];
+    for (on, weight, key) in weights {
+        if on && !(weight.is_finite() && weight > 0.0) {
+            bail!(
+                "--scale-source with loss.{key} = {weight}: nothing would carry the scale; \
+                 give loss.{key} a positive weight (the presets have one)"
+            );
+        }
+    }
     Ok(TrainOptions {
         stage,
         data: args.data.clone().context("--data is required")?,
@@ -147,7 +164,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         config,
         init: args.init.clone(),
         plane: args.plane.clone(),
-        scale_losses: scale_terms(args.scale_source, args.scale_losses.as_deref())?,
+        scale_losses,
         camera_height_m: args.camera_height,
     })
 }

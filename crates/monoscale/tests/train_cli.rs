@@ -223,6 +223,22 @@ fn bad_starts_name_the_file_or_value() {
         err.contains("--scale-losses ds is for --scale-source camera-height"),
         "{err}"
     );
+    let zero = dir.path().join("zero.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(
+        &zero,
+        text.replace("pose_supervision = 1.0", "pose_supervision = 0.0"),
+    )
+    .unwrap();
+    let mut args = vec!["train", "scaled", "--data", &data, "--out", path_str(&out)];
+    args.extend([
+        "--config",
+        path_str(&zero),
+        "--scale-source",
+        "pose-supervision",
+    ]);
+    let err = expect_failure(&args);
+    assert!(err.contains("loss.pose_supervision = 0"), "{err}");
     assert!(!out.exists(), "a refused scale source writes nothing");
 
     let err = expect_failure(&["train", "depth-pose", "--resume", path_str(&out)]);
