@@ -61,10 +61,13 @@ pub fn open_kitti_odometry(
     let image_dir = seq_dir.join(format!("image_{camera}"));
     let calib = read_kitti_calib(&seq_dir.join("calib.txt"))?;
     let intrinsics = calib.intrinsics(camera as usize)?;
-    let p = calib.projections[camera as usize];
-    // Camera X's centre in camera 0: P_X = K [I | t] with t = -C.
+    // Camera X's centre along x in camera 0 (rectified): P_X = K [I | t] with t = -C.
+    let centre_x = |camera: u32| {
+        let p = calib.projections[camera as usize];
+        -p[(0, 3)] / p[(0, 0)]
+    };
     let t_cam0_cam = Pose::from_parts(
-        Translation3::new(-p[(0, 3)] / p[(0, 0)], 0.0, 0.0),
+        Translation3::new(centre_x(camera), 0.0, 0.0),
         Default::default(),
     );
 
@@ -145,10 +148,8 @@ pub fn open_kitti_odometry(
         KITTI_CAMERA_HEIGHT_M,
         options,
     )?;
-    let q = calib.projections[partner as usize];
-    if has_partner && q[(0, 0)] > 0.0 {
-        // Both centres in camera 0, along x: -P[0, 3] / P[0, 0] (rectified, as above).
-        seq.stereo_offset_m = Some(-q[(0, 3)] / q[(0, 0)] + p[(0, 3)] / p[(0, 0)]);
+    if has_partner && calib.projections[partner as usize][(0, 0)] > 0.0 {
+        seq.stereo_offset_m = Some(centre_x(partner) - centre_x(camera));
     }
     Ok(seq)
 }

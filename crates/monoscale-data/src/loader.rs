@@ -85,27 +85,20 @@ pub fn load_sample(
     flow: &FarnebackParams,
     stereo: bool,
 ) -> Result<Sample, DataError> {
-    let load = |p: usize| -> Result<RgbImage, DataError> {
-        let img = seq.load_frame(p)?;
-        Ok(if draw.flip {
+    let orient = |img: RgbImage| {
+        if draw.flip {
             image::imageops::flip_horizontal(&img)
         } else {
             img
-        })
+        }
     };
+    let load = |p: usize| -> Result<RgbImage, DataError> { Ok(orient(seq.load_frame(p)?)) };
     let target = load(index.target)?;
     let sources = [load(index.previous)?, load(index.next)?];
     let stereo = match (stereo, seq.stereo_offset_m) {
-        (true, Some(offset_m)) => seq.load_stereo_frame(index.target)?.map(|img| {
-            let img = if draw.flip {
-                image::imageops::flip_horizontal(&img)
-            } else {
-                img
-            };
-            StereoView {
-                image: ImageF32::from_rgb8(&img),
-                offset_m: if draw.flip { -offset_m } else { offset_m },
-            }
+        (true, Some(offset_m)) => seq.load_stereo_frame(index.target)?.map(|img| StereoView {
+            image: ImageF32::from_rgb8(&orient(img)),
+            offset_m: if draw.flip { -offset_m } else { offset_m },
         }),
         _ => None,
     };

@@ -65,6 +65,14 @@ fn device() -> Device {
     Device::flex().autodiff()
 }
 
+/// The message of a start that must fail.
+fn start_error(options: TrainOptions) -> String {
+    match Trainer::start(options, &device()) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e.to_string(),
+    }
+}
+
 fn train(options: TrainOptions) -> Trainer {
     let mut trainer = Trainer::start(options, &device()).unwrap();
     trainer.run(&mut Silent).unwrap();
@@ -306,10 +314,7 @@ fn pose_supervision_pulls_the_motion_toward_the_truth() {
     let mut refused = options(Stage::Scaled, &bare, &out, config);
     refused.init = Some(stage1);
     refused.scale_losses = ScaleLosses::POSE_SUPERVISION;
-    let err = match Trainer::start(refused, &device()) {
-        Ok(_) => panic!("expected an error"),
-        Err(e) => e.to_string(),
-    };
+    let err = start_error(refused);
     assert!(err.contains("pose") && err.contains("000000.png"), "{err}");
     assert!(!out.exists());
 }
@@ -407,10 +412,7 @@ fn stereo_batches_agree_with_the_exact_depth_and_train() {
     let mut refused = options(Stage::Scaled, &mono, &out, config);
     refused.init = Some(stage1);
     refused.scale_losses = ScaleLosses::STEREO;
-    let err = match Trainer::start(refused, &device()) {
-        Ok(_) => panic!("expected an error"),
-        Err(e) => e.to_string(),
-    };
+    let err = start_error(refused);
     assert!(
         err.contains("stereo") && err.contains("000000.png"),
         "{err}"
@@ -437,10 +439,6 @@ fn bad_starts_are_clear_errors_and_write_nothing() {
     let world = tiny_world(dir.path(), 8);
     let stage1 = dir.path().join("stage1");
     train(options(Stage::DepthPose, &world, &stage1, tiny()));
-    let error = |opts: TrainOptions| match Trainer::start(opts, &device()) {
-        Ok(_) => panic!("expected an error"),
-        Err(e) => e.to_string(),
-    };
 
     // --init pointing at a run of another stage.
     let stage2 = dir.path().join("stage2");
@@ -449,7 +447,7 @@ fn bad_starts_are_clear_errors_and_write_nothing() {
     train(plane);
     let mut wrong = options(Stage::Scaled, &world, &dir.path().join("x"), tiny());
     wrong.init = Some(stage2.clone());
-    let err = error(wrong);
+    let err = start_error(wrong);
     assert!(
         err.contains("`plane` run") && err.contains("stage2"),
         "{err}"
@@ -462,12 +460,12 @@ fn bad_starts_are_clear_errors_and_write_nothing() {
     // A camera height that is not above the ground.
     let mut low = options(Stage::DepthPose, &world, &dir.path().join("y"), tiny());
     low.camera_height_m = Some(0.0);
-    let err = error(low);
+    let err = start_error(low);
     assert!(err.contains("--camera-height = 0"), "{err}");
 
     // A folder that already holds a run is not overwritten.
     let before = std::fs::read(stage1.join("metrics.jsonl")).unwrap();
-    let err = error(options(Stage::DepthPose, &world, &stage1, tiny()));
+    let err = start_error(options(Stage::DepthPose, &world, &stage1, tiny()));
     assert!(err.contains("already holds a run"), "{err}");
     assert_eq!(std::fs::read(stage1.join("metrics.jsonl")).unwrap(), before);
 
@@ -481,14 +479,14 @@ fn bad_starts_are_clear_errors_and_write_nothing() {
     .unwrap();
     let mut no_images = options(Stage::DepthPose, &world, &dir.path().join("z"), tiny());
     no_images.data = format!("folder:{}", empty.display());
-    let err = error(no_images);
+    let err = start_error(no_images);
     assert!(err.contains("empty"), "{err}");
     assert!(!dir.path().join("z").exists());
 
     // A data source of an unknown kind.
     let mut unknown = options(Stage::DepthPose, &world, &dir.path().join("w"), tiny());
     unknown.data = "kitty:/nowhere".into();
-    let err = error(unknown);
+    let err = start_error(unknown);
     assert!(
         err.contains("kitty:/nowhere") && err.contains("synthetic:DIR"),
         "{err}"

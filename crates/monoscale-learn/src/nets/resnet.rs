@@ -332,13 +332,10 @@ mod tests {
         let image = Tensor::<4>::random([2, 3, 64, 64], Distribution::Default, &train_device);
         let last = |features: EncoderFeatures| features[4].clone();
         let inference = last(encoder.valid().forward(image.clone().inner()).unwrap());
-        let running_before: Vec<f32> = encoder
-            .bn1
-            .running_mean
-            .value()
-            .into_data()
-            .try_to_vec()
-            .unwrap();
+        let running_mean = |e: &ResNet18Encoder| -> Vec<f32> {
+            e.bn1.running_mean.value().into_data().try_to_vec().unwrap()
+        };
+        let running_before = running_mean(&encoder);
 
         let frozen = encoder.with_batch_statistics(false);
         let out = last(frozen.forward(image.clone()).unwrap());
@@ -350,14 +347,7 @@ mod tests {
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-4 * y.abs().max(1.0), "{x} vs {y}");
         }
-        let running_after: Vec<f32> = frozen
-            .bn1
-            .running_mean
-            .value()
-            .into_data()
-            .try_to_vec()
-            .unwrap();
-        assert_eq!(running_before, running_after);
+        assert_eq!(running_before, running_mean(&frozen));
         assert!(frozen.bn1.gamma.grad(&grads).is_some());
 
         let batch = frozen.with_batch_statistics(true);

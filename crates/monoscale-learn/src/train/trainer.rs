@@ -10,7 +10,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
-use monoscale_data::sample::Frame;
+use monoscale_data::sample::{Frame, Sequence};
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{IterationRow, MetricsWriter, ValidationRow, truncate_metrics};
@@ -19,7 +19,7 @@ use super::run_dir::{
     Progress, RUN_FORMAT, RunDir, RunInfo, iteration_checkpoint_name, load_net, load_optim,
     read_progress, save_net, write_progress,
 };
-use super::{DataSource, TrainBatch, TrainConfig, TrainError};
+use super::{DataSource, OpenedSource, TrainBatch, TrainConfig, TrainError};
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
 use crate::losses::{LossConfig, LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
@@ -567,17 +567,18 @@ impl Trainer {
             }
             let batch = TrainBatch::from_batch(&batch, &device);
             let (terms, plane) = self.objective(&batch, epoch, false)?;
-            let value = validation_value(self.info.stage, &terms, &self.config.loss);
+            let reconstruction = terms
+                .get(LossTerm::Reconstruction)
+                .map(|t| t.into_scalar::<f32>());
+            let value =
+                validation_value(self.info.stage, reconstruction, &terms, &self.config.loss);
             if value.is_finite() {
                 loss_sum += f64::from(value);
                 n += 1;
             }
-            if let Some(r) = terms.get(LossTerm::Reconstruction) {
-                let r: f32 = r.into_scalar();
-                if r.is_finite() {
-                    reconstruction_sum += f64::from(r);
-                    n_reconstruction += 1;
-                }
+            if let Some(r) = reconstruction.filter(|r| r.is_finite()) {
+                reconstruction_sum += f64::from(r);
+                n_reconstruction += 1;
             }
             if let Some(s) = plane.as_ref().and_then(mean_scale) {
                 scale_sum += s;
@@ -713,10 +714,16 @@ fn grad_sum<N: Module>(net: &N, grads: &GradientsParams) -> Option<f32> {
 /// term in stage 1; in stage 3 the reconstruction term plus the scale terms at their base
 /// weights ([`LossConfig::base_weight`]), since stage 3 is there for both and the scale terms
 /// grow and start by epoch in training. The scale terms are ones the run trains with, so
-/// a `--scale-losses none` run compares by reconstruction alone.
-fn validation_value(stage: Stage, terms: &LossTerms, loss: &LossConfig) -> f32 {
+/// a `--scale-losses none` run compares by reconstruction alone. `reconstruction` is the
+/// reconstruction term of `terms`, read back once by the caller.
+fn validation_value(
+    stage: Stage,
+    reconstruction: Option<f32>,
+    terms: &LossTerms,
+    loss: &LossConfig,
+) -> f32 {
     let value = |term: LossTerm| terms.get(term).map(|t| t.into_scalar::<f32>());
-    let reconstruction = value(LossTerm::Reconstruction).unwrap_or(f32::NAN);
+    let reconstruction = reconstruction.unwrap_or(f32::NAN);
     match stage {
         Stage::Plane => terms.total.clone().into_scalar(),
         Stage::DepthPose => reconstruction,
@@ -774,42 +781,7 @@ fn loaders(
             expected: "at least one training sequence",
         });
     }
-    for seq in opened.train.iter().chain(&opened.validation) {
-        let missing =
-            |what: &'static str, has: fn(&Frame) -> bool, expected: &'static str| match seq
-                .frames
-                .iter()
-                .find(|f| !has(f))
-            {
-                Some(frame) => Err(TrainError::BadValue {
-                    what,
-                    value: format!("{} has none", frame.path.display()),
-                    expected,
-                }),
-                None => Ok(()),
-            };
-        if scale.pose_supervision {
-            missing(
-                "pose supervision",
-                |f| f.t_world_cam.is_some(),
-                "a ground-truth pose for every frame (KITTI odometry poses/NN.txt, the \
-                 synthetic world's poses)",
-            )?;
-        }
-        if scale.stereo {
-            let partner = |f: &Frame| f.stereo_path.is_some();
-            missing(
-                "stereo",
-                if seq.stereo_offset_m.is_some() {
-                    partner
-                } else {
-                    |_| false
-                },
-                "a stereo partner image for every frame (KITTI odometry image_2 and image_3 \
-                 with calib.txt, a synthetic world written with --stereo)",
-            )?;
-        }
-    }
+    check_scale_data(&opened, scale)?;
     let (batch_size, flow_mode) = match stage {
         Stage::Plane => (config.data.plane_batch_size, FlowMode::None),
         _ => (config.data.batch_size, FlowMode::ForwardAndInverse),
@@ -838,6 +810,48 @@ fn loaders(
         Some(Loader::new(opened.validation, plain)?)
     };
     Ok((train, validation))
+}
+
+/// Something every frame must have for a stage-3 scale term, and how to tell.
+struct FrameNeed {
+    /// The term (named in the error).
+    what: &'static str,
+    /// What the data should carry.
+    expected: &'static str,
+    /// Whether `frame` of `seq` has it.
+    has: fn(&Sequence, &Frame) -> bool,
+}
+
+/// Checks that every frame has what stage 3's `scale` terms read: a ground-truth pose for
+/// pose supervision, a stereo partner image for stereo; the error names the first frame
+/// without it.
+fn check_scale_data(opened: &OpenedSource, scale: ScaleLosses) -> Result<(), TrainError> {
+    let poses = FrameNeed {
+        what: "pose supervision",
+        expected: "a ground-truth pose for every frame (KITTI odometry poses/NN.txt, the \
+                   synthetic world's poses)",
+        has: |_, f| f.t_world_cam.is_some(),
+    };
+    let partners = FrameNeed {
+        what: "stereo",
+        expected: "a stereo partner image for every frame (KITTI odometry image_2 and image_3 \
+                   with calib.txt, a synthetic world written with --stereo)",
+        has: |seq, f| seq.stereo_offset_m.is_some() && f.stereo_path.is_some(),
+    };
+    let needs = [(scale.pose_supervision, poses), (scale.stereo, partners)];
+    for (_, need) in needs.iter().filter(|(needed, _)| *needed) {
+        let mut sequences = opened.train.iter().chain(&opened.validation);
+        if let Some(frame) =
+            sequences.find_map(|seq| seq.frames.iter().find(|f| !(need.has)(seq, f)))
+        {
+            return Err(TrainError::BadValue {
+                what: need.what,
+                value: format!("{} has none", frame.path.display()),
+                expected: need.expected,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// [`initial_nets`] with the device's generator seeded from the config first. The seed and
@@ -1102,14 +1116,15 @@ mod tests {
             ],
             &device,
         );
-        let scaled = validation_value(Stage::Scaled, &terms, &loss);
+        let reconstruction = Some(0.08);
+        let scaled = validation_value(Stage::Scaled, reconstruction, &terms, &loss);
         assert!(
             (scaled - (0.08 + 0.02 * 0.5 + 0.6 * 0.2)).abs() < 1e-6,
             "{scaled}"
         );
-        let depth_pose = validation_value(Stage::DepthPose, &terms, &loss);
+        let depth_pose = validation_value(Stage::DepthPose, reconstruction, &terms, &loss);
         assert!((depth_pose - 0.08).abs() < 1e-7, "{depth_pose}");
         let total: f32 = terms.total.clone().into_scalar();
-        assert_eq!(validation_value(Stage::Plane, &terms, &loss), total);
+        assert_eq!(validation_value(Stage::Plane, None, &terms, &loss), total);
     }
 }

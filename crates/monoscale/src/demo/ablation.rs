@@ -59,26 +59,25 @@ impl AblationRow {
 pub fn run(
     plan: &DemoPlan,
     out: &Path,
-    world: &Path,
+    world: &ScoringData,
     unscaled: &UnscaledRuns,
     paper: (&Path, &RunEvaluation),
     (device, train_device): (&Device, &Device),
 ) -> anyhow::Result<Vec<AblationRow>> {
     let mut rows = vec![AblationRow::new(CHOICES[0], paper.1)?];
-    let world_data = ScoringData::open(world)?;
     for choice in &CHOICES[1..] {
         let run = out.join("ablation").join(choice.replace(',', "-"));
         eprintln!("ablation: stage 3 with --scale-losses {choice}");
         train_scaled(
             plan,
             &run,
-            world,
+            world.path(),
             unscaled,
             ScaleLosses::parse(choice)?,
             train_device,
         )?;
         let model = RunModel::load(&run, device)?;
-        let e = evaluate_model(&model, &run, &world_data, None, ALL_FRAMES)
+        let e = evaluate_model(&model, &run, world, None, ALL_FRAMES)
             .with_context(|| format!("scoring the ablation run {}", run.display()))?;
         rows.push(AblationRow::new(choice, &e)?);
     }

@@ -110,7 +110,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     let figures = pictures::draw(
         &out,
-        &world,
+        &world_data,
         (&unscaled_model, &unscaled),
         (&scaled_model, &scaled),
         &scaled_run,
@@ -119,7 +119,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         Some(ablation::run(
             &plan,
             &out,
-            &world,
+            &world_data,
             &unscaled_runs,
             (&scaled_run, &scaled),
             (&device, &train_device),

@@ -34,7 +34,7 @@ pub struct Figures {
 /// Draws the pictures into `OUT/figures`.
 pub fn draw(
     out: &Path,
-    world: &Path,
+    world: &ScoringData,
     (unscaled_model, unscaled): (&RunModel, &RunEvaluation),
     (scaled_model, scaled): (&RunModel, &RunEvaluation),
     scaled_run: &Path,
@@ -102,15 +102,13 @@ pub fn draw(
 /// returns the frame's index.
 fn draw_frame(
     path: &Path,
-    world: &Path,
+    world: &ScoringData,
     position: usize,
     unscaled_model: &RunModel,
     scaled_model: &RunModel,
 ) -> anyhow::Result<usize> {
     let (h, w) = scaled_model.size();
-    let seq = ScoringData::open(world)?
-        .open_sequence((h, w), None)?
-        .sequence;
+    let seq = world.open_sequence((h, w), None)?.sequence;
     let frame = seq
         .frames
         .get(position)

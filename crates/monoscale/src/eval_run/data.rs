@@ -81,14 +81,14 @@ impl ScoringData {
             check: FrameCheck::Header,
             camera_height_m: None,
         };
-        let number = match (sequence, self.default_sequences()?.first()) {
-            (Some(n), _) => n,
-            (None, Some(&n)) => n,
-            (None, None) => match self {
-                Self::Synthetic { .. } => {
+        let number = match sequence {
+            Some(n) => n,
+            None => match (self, self.default_sequences()?.first()) {
+                (_, Some(&n)) => n,
+                (Self::Synthetic { .. }, None) => {
                     bail!("the dataset has no test sequence: give --sequence")
                 }
-                Self::KittiOdometry { path } => bail!(
+                (Self::KittiOdometry { path }, None) => bail!(
                     "{}: a KITTI odometry root: give the sequence",
                     path.display()
                 ),
