@@ -10,11 +10,13 @@
 mod batch;
 mod config;
 mod error;
+mod loading;
 mod metrics;
 mod objective;
 mod run_dir;
 mod source;
 mod trainer;
+mod validation;
 
 pub use batch::{StereoBatch, TrainBatch, intrinsics_tensors};
 pub use config::{DataConfig, ModelConfig, OptimConfig, PRESETS, ScheduleConfig, TrainConfig};

@@ -9,19 +9,20 @@ use std::time::Instant;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
-use monoscale_data::sample::{Frame, Sequence};
+use monoscale_data::loader::Loader;
 use serde::{Deserialize, Serialize};
 
+use super::loading::loaders;
 use super::metrics::{IterationRow, MetricsWriter, ValidationRow, truncate_metrics};
 use super::objective::{ScaleLosses, depth_pose_objective, plane_objective};
 use super::run_dir::{
     Progress, RUN_FORMAT, RunDir, RunInfo, iteration_checkpoint_name, load_net, load_optim,
     read_progress, save_net, write_progress,
 };
-use super::{DataSource, OpenedSource, TrainBatch, TrainConfig, TrainError};
+use super::validation::{ValidationScores, keeps_reconstruction, validation_value};
+use super::{DataSource, TrainBatch, TrainConfig, TrainError};
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
-use crate::losses::{LossConfig, LossTerm, LossTerms};
+use crate::losses::{LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::GroundPlane;
 use monoscale_ops::optim::FusedAdamConfig;
@@ -628,33 +629,6 @@ impl Trainer {
     }
 }
 
-/// Stage 3 keeps no epoch as `best` whose validation reconstruction is more than this much
-/// above the run's lowest so far: a run that collapses (depth at its maximum everywhere) can
-/// score its translation-scaling term, which is in metres and shrinks with the translations,
-/// as nearly solved, but its reconstruction gives it away (docs/architecture.md, "Validation
-/// and best").
-const SCALED_RECONSTRUCTION_TOLERANCE: f64 = 0.10;
-
-/// Whether stage 3 may keep an epoch whose validation reconstruction is `reconstruction` as
-/// `best`, `lowest` being the run's lowest so far (this epoch's included).
-fn keeps_reconstruction(reconstruction: Option<f64>, lowest: Option<f64>) -> bool {
-    match (reconstruction, lowest) {
-        (Some(r), Some(l)) => r <= l * (1.0 + SCALED_RECONSTRUCTION_TOLERANCE),
-        _ => true,
-    }
-}
-
-/// Means over the validation split (`None` without one).
-#[derive(Debug, Clone, Copy, Default)]
-struct ValidationScores {
-    /// What epochs are compared by ([`validation_value`]).
-    value: Option<f64>,
-    /// The reconstruction term.
-    reconstruction: Option<f64>,
-    /// The plane-fit scale factor, when a plane net takes part.
-    scale_mean: Option<f64>,
-}
-
 /// The learning rates of one epoch.
 struct LearningRates {
     depth: f64,
@@ -710,36 +684,6 @@ fn grad_sum<N: Module>(net: &N, grads: &GradientsParams) -> Option<f32> {
     (!sum.sums.is_empty()).then(|| Tensor::cat(sum.sums, 0).sum().into_scalar())
 }
 
-/// What validation compares between epochs: the plane loss in stage 2; the reconstruction
-/// term in stage 1; in stage 3 the reconstruction term plus the scale terms at their base
-/// weights ([`LossConfig::base_weight`]), since stage 3 is there for both and the scale terms
-/// grow and start by epoch in training. The scale terms are ones the run trains with, so
-/// a `--scale-losses none` run compares by reconstruction alone. `reconstruction` is the
-/// reconstruction term of `terms`, read back once by the caller.
-fn validation_value(
-    stage: Stage,
-    reconstruction: Option<f32>,
-    terms: &LossTerms,
-    loss: &LossConfig,
-) -> f32 {
-    let value = |term: LossTerm| terms.get(term).map(|t| t.into_scalar::<f32>());
-    let reconstruction = reconstruction.unwrap_or(f32::NAN);
-    match stage {
-        Stage::Plane => terms.total.clone().into_scalar(),
-        Stage::DepthPose => reconstruction,
-        Stage::Scaled => [
-            LossTerm::DepthScaling,
-            LossTerm::TranslationScaling,
-            LossTerm::CameraHeight,
-            LossTerm::PoseSupervision,
-            LossTerm::Stereo,
-        ]
-        .into_iter()
-        .filter_map(|term| value(term).map(|v| loss.base_weight(term) * v))
-        .fold(reconstruction, |sum, v| sum + v),
-    }
-}
-
 /// The mean scale factor over the valid planes of a batch.
 fn mean_scale(plane: &GroundPlane) -> Option<f64> {
     let scale: Vec<f32> = plane.scale.clone().into_data().try_into_vec().ok()?;
@@ -751,107 +695,6 @@ fn mean_scale(plane: &GroundPlane) -> Option<f64> {
         .map(|(s, _)| f64::from(*s))
         .collect();
     (!kept.is_empty()).then(|| kept.iter().sum::<f64>() / kept.len() as f64)
-}
-
-/// The training and validation loaders of a stage. Stage 3's `scale` terms say what else the
-/// data must have, which is checked here for every frame: ground-truth poses for pose
-/// supervision, a stereo partner image for stereo.
-fn loaders(
-    data: &DataSource,
-    config: &TrainConfig,
-    stage: Stage,
-    camera_height_m: Option<f64>,
-    scale: ScaleLosses,
-) -> Result<(Loader, Option<Loader>), TrainError> {
-    let scale = if stage == Stage::Scaled {
-        scale
-    } else {
-        ScaleLosses::NONE
-    };
-    let opened = data.open(
-        config.model.height,
-        config.model.width,
-        camera_height_m,
-        config.data.skip_bad_frames,
-    )?;
-    if opened.train.is_empty() {
-        return Err(TrainError::BadValue {
-            what: "--data",
-            value: format!("{data:?}"),
-            expected: "at least one training sequence",
-        });
-    }
-    check_scale_data(&opened, scale)?;
-    let (batch_size, flow_mode) = match stage {
-        Stage::Plane => (config.data.plane_batch_size, FlowMode::None),
-        _ => (config.data.batch_size, FlowMode::ForwardAndInverse),
-    };
-    let base = LoaderConfig {
-        batch_size,
-        workers: config.data.workers,
-        prefetch_batches: config.data.prefetch_batches,
-        seed: config.seed,
-        shuffle: config.data.shuffle,
-        augment: config.data.augment,
-        flow_mode,
-        flow: config.data.flow,
-        skip_bad_frames: config.data.skip_bad_frames,
-        stereo: scale.stereo,
-    };
-    let train = Loader::new(opened.train, base)?;
-    let validation = if opened.validation.is_empty() {
-        None
-    } else {
-        let plain = LoaderConfig {
-            shuffle: false,
-            augment: monoscale_data::augment::AugmentParams::none(),
-            ..base
-        };
-        Some(Loader::new(opened.validation, plain)?)
-    };
-    Ok((train, validation))
-}
-
-/// Something every frame must have for a stage-3 scale term, and how to tell.
-struct FrameNeed {
-    /// The term (named in the error).
-    what: &'static str,
-    /// What the data should carry.
-    expected: &'static str,
-    /// Whether `frame` of `seq` has it.
-    has: fn(&Sequence, &Frame) -> bool,
-}
-
-/// Checks that every frame has what stage 3's `scale` terms read: a ground-truth pose for
-/// pose supervision, a stereo partner image for stereo; the error names the first frame
-/// without it.
-fn check_scale_data(opened: &OpenedSource, scale: ScaleLosses) -> Result<(), TrainError> {
-    let poses = FrameNeed {
-        what: "pose supervision",
-        expected: "a ground-truth pose for every frame (KITTI odometry poses/NN.txt, the \
-                   synthetic world's poses)",
-        has: |_, f| f.t_world_cam.is_some(),
-    };
-    let partners = FrameNeed {
-        what: "stereo",
-        expected: "a stereo partner image for every frame (KITTI odometry image_2 and image_3 \
-                   with calib.txt, a synthetic world written with --stereo)",
-        has: |seq, f| seq.stereo_offset_m.is_some() && f.stereo_path.is_some(),
-    };
-    let needs = [(scale.pose_supervision, poses), (scale.stereo, partners)];
-    for (_, need) in needs.iter().filter(|(needed, _)| *needed) {
-        let mut sequences = opened.train.iter().chain(&opened.validation);
-        if let Some(frame) =
-            sequences.find_map(|seq| seq.frames.iter().find(|f| !(need.has)(seq, f)))
-        {
-            return Err(TrainError::BadValue {
-                what: need.what,
-                value: format!("{} has none", frame.path.display()),
-                expected: need.expected,
-            });
-        }
-    }
-    Ok(())
 }
 
 /// [`initial_nets`] with the device's generator seeded from the config first. The seed and
@@ -1077,54 +920,4 @@ fn adam(config: &TrainConfig) -> FusedAdamConfig {
         .with_beta_1(config.optim.beta_1)
         .with_beta_2(config.optim.beta_2)
         .with_epsilon(config.optim.epsilon)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The demo's stage-3 epochs (validation reconstruction 0.0788, 0.0790, 0.0821) may all
-    /// be kept; a fourth at 0.111, and a collapsed translation-scaling-only run's at twice the
-    /// lowest, may not.
-    #[test]
-    fn stage_three_never_keeps_a_collapsed_epoch() {
-        let lowest = Some(0.0788);
-        for r in [0.0788, 0.0790, 0.0821] {
-            assert!(keeps_reconstruction(Some(r), lowest), "{r}");
-        }
-        assert!(!keeps_reconstruction(Some(0.111), lowest));
-        assert!(!keeps_reconstruction(Some(0.16), lowest));
-        assert!(keeps_reconstruction(None, None));
-    }
-
-    /// Stage 3 compares epochs by reconstruction plus its scale terms at their base weights;
-    /// stage 1 by reconstruction alone; stage 2 by its whole loss.
-    #[test]
-    fn validation_weighs_what_each_stage_is_for() {
-        let device = Device::flex();
-        let loss = LossConfig::new();
-        let scalar = |v: f32| Tensor::<1>::from_floats([v], &device);
-        let epoch = 3; // the translation-scaling weight has grown to 0.6 · 7
-        let terms = LossTerms::new(
-            &loss,
-            epoch,
-            vec![
-                (LossTerm::Reconstruction, scalar(0.08)),
-                (LossTerm::Smoothness, scalar(1.0)),
-                (LossTerm::DepthScaling, scalar(0.5)),
-                (LossTerm::TranslationScaling, scalar(0.2)),
-            ],
-            &device,
-        );
-        let reconstruction = Some(0.08);
-        let scaled = validation_value(Stage::Scaled, reconstruction, &terms, &loss);
-        assert!(
-            (scaled - (0.08 + 0.02 * 0.5 + 0.6 * 0.2)).abs() < 1e-6,
-            "{scaled}"
-        );
-        let depth_pose = validation_value(Stage::DepthPose, reconstruction, &terms, &loss);
-        assert!((depth_pose - 0.08).abs() < 1e-7, "{depth_pose}");
-        let total: f32 = terms.total.clone().into_scalar();
-        assert_eq!(validation_value(Stage::Plane, None, &terms, &loss), total);
-    }
 }
