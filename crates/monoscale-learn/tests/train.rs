@@ -185,6 +185,40 @@ fn a_non_finite_batch_is_skipped_and_changes_no_weight() {
     assert_ne!(all_values(trainer.depth_net().unwrap()), before);
 }
 
+/// `loss.depth_weighted_reconstruction` reaches the objective: on the same first batch from
+/// the same start, the weighted run's reconstruction terms differ and every other term is the
+/// unweighted run's.
+#[test]
+fn depth_weighted_reconstruction_changes_only_the_reconstruction_terms() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 8);
+    let first_terms = |weighted: bool| {
+        let mut config = tiny();
+        config.loss.depth_weighted_reconstruction = weighted;
+        let out = dir.path().join(format!("weighted-{weighted}"));
+        let mut trainer =
+            Trainer::start(options(Stage::DepthPose, &world, &out, config), &device()).unwrap();
+        let batch = trainer.first_batch().unwrap();
+        trainer.step(&batch, 0).unwrap().terms
+    };
+    let (plain, weighted) = (first_terms(false), first_terms(true));
+    for (name, value) in &plain {
+        let other = weighted[name];
+        assert!(
+            value.is_finite() && other.is_finite(),
+            "{name}: {value} {other}"
+        );
+        if name.ends_with("reconstruction") {
+            assert!((value - other).abs() > 1e-6, "{name}: {value} {other}");
+        } else {
+            assert!(
+                (value - other).abs() <= 1e-6 * value.abs().max(1.0),
+                "{name}: {value} {other}"
+            );
+        }
+    }
+}
+
 #[test]
 fn black_and_identical_frames_keep_the_weights_finite() {
     let dir = tempfile::tempdir().unwrap();

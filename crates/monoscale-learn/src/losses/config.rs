@@ -32,6 +32,12 @@ pub struct LossConfig {
     /// Weight of the depth-consistency term.
     #[config(default = 0.14)]
     pub depth_consistency: f32,
+    /// Weigh each pixel's photometric error by how well its two depth predictions agree
+    /// ([`super::consistency_weight`], Bian et al. 2019; the reference implementation does).
+    /// Off in the presets: the committed demo models were trained without it, and the
+    /// experiment with it is in docs/training.md.
+    #[config(default = false)]
+    pub depth_weighted_reconstruction: bool,
     /// Weight of the pose-consistency term (forward vs inverse pose).
     #[config(default = 5.0)]
     pub pose_consistency: f32,

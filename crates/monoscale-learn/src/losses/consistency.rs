@@ -22,9 +22,36 @@ pub fn depth_consistency(
     sampled_source_depth_m: Tensor<4>,
     valid: Tensor<4>,
 ) -> Tensor<1> {
+    masked_mean(
+        depth_difference(depth_in_source_m, sampled_source_depth_m),
+        valid,
+    )
+}
+
+/// The normalised depth difference `|D'_s - D_s^interp| / (D'_s + D_s^interp)` per pixel, in
+/// [0, 1] (the sum floored at 1 mm): the map [`depth_consistency`] averages.
+///
+/// # Shapes
+/// Both `[B, 1, H, W]`; returns `[B, 1, H, W]`.
+pub fn depth_difference(
+    depth_in_source_m: Tensor<4>,
+    sampled_source_depth_m: Tensor<4>,
+) -> Tensor<4> {
     let difference = (depth_in_source_m.clone() - sampled_source_depth_m.clone()).abs();
     let sum = (depth_in_source_m + sampled_source_depth_m).clamp_min(MIN_DEPTH_SUM_M);
-    masked_mean(difference / sum, valid)
+    (difference / sum).clamp(0.0, 1.0)
+}
+
+/// The weight `1 - depth_difference` that Bian et al. (2019, SC-SfMLearner; the reference
+/// implementation's `with_depth_mask`) put on each pixel's photometric error: a pixel whose
+/// two depth predictions disagree (an occlusion, a moving object) counts less. Not detached,
+/// as in the reference: the depth-consistency term keeps the disagreement from growing to
+/// hide photometric error.
+///
+/// # Shapes
+/// `[B, 1, H, W]` (a [`depth_difference`] map); returns `[B, 1, H, W]` in [0, 1].
+pub fn consistency_weight(depth_difference: Tensor<4>) -> Tensor<4> {
+    depth_difference.neg().add_scalar(1.0)
 }
 
 /// Pose consistency: the forward pose `T_source_target` (net called with (target, source)) and
@@ -58,5 +85,21 @@ mod tests {
         assert!(exact < 1e-6, "{exact}");
         let off: f32 = pose_consistency(fwd.clone(), fwd).into_scalar();
         assert!(off > 0.5, "{off}");
+    }
+
+    #[test]
+    fn consistency_weight_is_one_where_depths_agree_and_falls_with_disagreement() {
+        let device = Device::flex();
+        let projected =
+            Tensor::<1>::from_floats([5.0, 3.0, 1.0, 2.0], &device).reshape([1, 1, 2, 2]);
+        let sampled = Tensor::<1>::from_floats([5.0, 1.0, 3.0, 6.0], &device).reshape([1, 1, 2, 2]);
+        let weight: Vec<f32> = consistency_weight(depth_difference(projected, sampled))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        // |a - b| / (a + b): 0, 0.5, 0.5, 0.5; weights 1 - that.
+        for (got, want) in weight.iter().zip([1.0, 0.5, 0.5, 0.5]) {
+            assert!((got - want).abs() < 1e-6, "{weight:?}");
+        }
     }
 }

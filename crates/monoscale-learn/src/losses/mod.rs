@@ -20,7 +20,7 @@ mod supervision;
 mod terms;
 
 pub use config::LossConfig;
-pub use consistency::{depth_consistency, pose_consistency};
+pub use consistency::{consistency_weight, depth_consistency, depth_difference, pose_consistency};
 pub use photometric::{
     INVALID_ERROR, auto_mask, min_over_sources, photometric_error, reconstruction_loss,
     ssim_dissimilarity,

@@ -13,10 +13,10 @@ use serde::{Deserialize, Serialize};
 use super::{TrainBatch, TrainError};
 use crate::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
 use crate::losses::{
-    LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, depth_consistency,
-    depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources, photometric_error,
-    plane_consistency, plane_region_prior, plane_regulariser, pose_consistency, pose_supervision,
-    reconstruction_loss, stereo_consistency, translation_scaling_loss,
+    LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, consistency_weight,
+    depth_difference, depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources,
+    photometric_error, plane_consistency, plane_region_prior, plane_regulariser, pose_consistency,
+    pose_supervision, reconstruction_loss, stereo_consistency, translation_scaling_loss,
 };
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::{GroundPlane, fit_ground_plane};
@@ -243,10 +243,20 @@ pub fn depth_pose_objective_timed(
             )
         })
         .collect();
+    // Each target pixel's point carried into each source against the source's own depth
+    // sampled there: the depth-consistency term below, and the photometric errors' weights
+    // when `depth_weighted_reconstruction` is on.
+    let differences: Vec<Tensor<4>> = (0..2)
+        .map(|i| {
+            let r = &reprojections[i];
+            depth_difference(r.depth_in_source_m.clone(), sample(depth_s[i].clone(), r))
+        })
+        .collect();
     let errors: Vec<Tensor<4>> = (0..2)
         .map(|i| {
             let warped = sample(batch.sources[i].clone(), &reprojections[i]);
-            photometric_error(batch.targets.clone(), warped, ssim)
+            let error = photometric_error(batch.targets.clone(), warped, ssim);
+            depth_weighted(error, || differences[i].clone(), loss)
         })
         .collect();
     let identity: Vec<Tensor<4>> = (0..2)
@@ -268,6 +278,11 @@ pub fn depth_pose_objective_timed(
         );
         let warped = sample(batch.targets.clone(), &r);
         let error = photometric_error(batch.sources[i].clone(), warped, ssim);
+        let error = depth_weighted(
+            error,
+            || depth_difference(r.depth_in_source_m.clone(), sample(depth_t.clone(), &r)),
+            loss,
+        );
         let identity = photometric_error(batch.sources[i].clone(), batch.targets.clone(), ssim);
         let keep = auto_mask(error.clone(), identity) * r.valid;
         masked_mean(error, keep)
@@ -286,11 +301,9 @@ pub fn depth_pose_objective_timed(
 
     // Depth consistency: the target depth carried into each source against the source depth
     // sampled there; pose consistency: forward and inverse pose compose to the identity.
-    let depth_consistency_term = mean_of((0..2).map(|i| {
-        let r = &reprojections[i];
-        let sampled = sample(depth_s[i].clone(), r);
-        depth_consistency(r.depth_in_source_m.clone(), sampled, r.valid.clone())
-    }));
+    let depth_consistency_term = mean_of(
+        (0..2).map(|i| masked_mean(differences[i].clone(), reprojections[i].valid.clone())),
+    );
     let pose_consistency_term =
         mean_of((0..2).map(|i| pose_consistency(forward[i].clone(), inverse[i].clone())));
 
@@ -435,6 +448,19 @@ fn mean_of(terms: impl Iterator<Item = Tensor<1>>) -> Tensor<1> {
     let terms: Vec<Tensor<1>> = terms.collect();
     let n = terms.len().max(1) as f32;
     Tensor::cat(terms, 0).sum().div_scalar(n)
+}
+
+/// `error` times [`consistency_weight`] of the depth difference `difference` makes, when
+/// `loss.depth_weighted_reconstruction` asks for it (the difference is only computed then).
+fn depth_weighted(
+    error: Tensor<4>,
+    difference: impl FnOnce() -> Tensor<4>,
+    loss: &LossConfig,
+) -> Tensor<4> {
+    match loss.depth_weighted_reconstruction {
+        true => error * consistency_weight(difference()),
+        false => error,
+    }
 }
 
 #[cfg(test)]
