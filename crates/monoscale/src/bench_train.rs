@@ -118,9 +118,11 @@ pub fn run(args: &TrainBenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The kitti preset (the paper's settings) at the benchmark's size, batch and widths.
+/// The kitti preset (the paper's settings) at the benchmark's size, batch and widths, without
+/// depth-weighted reconstruction: the PyTorch twin's step has no such weighting.
 fn bench_config(args: &TrainBenchArgs) -> anyhow::Result<TrainConfig> {
     let mut config = TrainConfig::preset("kitti")?;
+    config.loss.depth_weighted_reconstruction = false;
     config.model.height = args.height;
     config.model.width = args.width;
     config.model.encoder_width_multiplier = args.width_multiplier;

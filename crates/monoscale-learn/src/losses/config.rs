@@ -34,8 +34,9 @@ pub struct LossConfig {
     pub depth_consistency: f32,
     /// Weigh each pixel's photometric error by how well its two depth predictions agree
     /// ([`super::consistency_weight`], Bian et al. 2019; the reference implementation does).
-    /// Off in the presets: the committed demo models were trained without it, and the
-    /// experiment with it is in docs/training.md.
+    /// On in the `kitti` and `robotcar` presets, as in the reference; off in the others: on
+    /// the synthetic world it sharpened the depth a little but cost egomotion and the plane
+    /// mask (docs/training.md, "Depth-weighted reconstruction: an experiment").
     #[config(default = false)]
     pub depth_weighted_reconstruction: bool,
     /// Weight of the pose-consistency term (forward vs inverse pose).
