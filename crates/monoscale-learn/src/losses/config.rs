@@ -35,8 +35,9 @@ pub struct LossConfig {
     /// Weigh each pixel's photometric error by how well its two depth predictions agree
     /// ([`super::consistency_weight`], Bian et al. 2019; the reference implementation does).
     /// On in the `kitti` and `robotcar` presets, as in the reference; off in the others: on
-    /// the synthetic world it sharpened the depth a little but cost egomotion and the plane
-    /// mask (docs/training.md, "Depth-weighted reconstruction: an experiment").
+    /// the synthetic world it sharpened the depth a little but cost plane-mask quality and
+    /// the demo's metric depth (docs/training.md, "Depth-weighted reconstruction: an
+    /// experiment").
     #[config(default = false)]
     pub depth_weighted_reconstruction: bool,
     /// Weight of the pose-consistency term (forward vs inverse pose).
