@@ -354,8 +354,16 @@ fn save_fresh<N: Checkpointed>(dir: &Path, config: &N::Config) {
 }
 
 /// A `scaled` run at `root` with fresh depth, plane and egomotion nets of `config` in
-/// `checkpoints/best`, and a camera-height override of 1.65 m.
+/// `checkpoints/best` (drawn from `config.seed`, so every run of a test compares the same
+/// nets), and a camera-height override of 1.65 m.
 fn fresh_run(root: &Path, config: &TrainConfig) {
+    // The seed is the device's, shared by the tests running beside this one: hold it while
+    // the nets are drawn and written (writing reads, and so draws, every parameter).
+    static DRAWING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = DRAWING
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    Device::flex().seed(config.seed);
     let run = RunDir::new(root);
     let info = RunInfo {
         format: RUN_FORMAT,
