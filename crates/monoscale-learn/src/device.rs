@@ -7,6 +7,20 @@ use std::str::FromStr;
 
 use burn::tensor::Device;
 
+/// Runs `draw` with `device`'s random generator seeded from `seed`, under one process-wide
+/// lock: the generator is shared by everything in the process, so two callers at once (two
+/// runs started together, tests side by side) would otherwise interleave their draws and
+/// neither get the values of its seed. burn draws a parameter lazily, at its first use, so
+/// `draw` must use (or save) every parameter it creates before it returns.
+pub fn with_seeded<T>(device: &Device, seed: u64, draw: impl FnOnce() -> T) -> T {
+    static SEEDED: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = SEEDED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    device.seed(seed);
+    draw()
+}
+
 /// A compute device as the user names it on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DeviceSpec {

@@ -14,6 +14,7 @@ use monoscale_data::flow::farneback;
 use monoscale_data::image_buf::{ImageF32, gray_from_rgb8};
 use monoscale_data::synth::{World, WorldConfig};
 use monoscale_learn::checkpoint::{Checkpointed, save_checkpoint};
+use monoscale_learn::device::with_seeded;
 use monoscale_learn::infer::RunModel;
 use monoscale_learn::train::{RUN_FORMAT, RunDir, RunInfo, ScaleLosses, Stage, TrainConfig};
 use serde_json::{Value, json};
@@ -357,13 +358,6 @@ fn save_fresh<N: Checkpointed>(dir: &Path, config: &N::Config) {
 /// `checkpoints/best` (drawn from `config.seed`, so every run of a test compares the same
 /// nets), and a camera-height override of 1.65 m.
 fn fresh_run(root: &Path, config: &TrainConfig) {
-    // The seed is the device's, shared by the tests running beside this one: hold it while
-    // the nets are drawn and written (writing reads, and so draws, every parameter).
-    static DRAWING: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _guard = DRAWING
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    Device::flex().seed(config.seed);
     let run = RunDir::new(root);
     let info = RunInfo {
         format: RUN_FORMAT,
@@ -375,11 +369,15 @@ fn fresh_run(root: &Path, config: &TrainConfig) {
         data: "none (fresh nets for the export test)".into(),
     };
     run.create(&info, config).unwrap();
-    run.write_checkpoint("best", false, |dir| {
-        save_fresh::<monoscale_learn::nets::DepthNet>(dir, &config.depth_net());
-        save_fresh::<monoscale_learn::nets::PlaneNet>(dir, &config.plane_net());
-        save_fresh::<monoscale_learn::nets::EgomotionNet>(dir, &config.egomotion_net());
-        Ok(())
+    // Writing reads, and so draws, every parameter: all of it under the seed's lock, since
+    // the tests beside this one share the device's generator.
+    with_seeded(&Device::flex(), config.seed, || {
+        run.write_checkpoint("best", false, |dir| {
+            save_fresh::<monoscale_learn::nets::DepthNet>(dir, &config.depth_net());
+            save_fresh::<monoscale_learn::nets::PlaneNet>(dir, &config.plane_net());
+            save_fresh::<monoscale_learn::nets::EgomotionNet>(dir, &config.egomotion_net());
+            Ok(())
+        })
     })
     .unwrap();
 }

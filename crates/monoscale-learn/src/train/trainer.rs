@@ -22,6 +22,7 @@ use super::run_dir::{
 use super::validation::{ValidationScores, keeps_reconstruction, validation_value};
 use super::{DataSource, TrainBatch, TrainConfig, TrainError};
 use crate::checkpoint::{Checkpointed, checkpoint_paths};
+use crate::device::with_seeded;
 use crate::losses::{LossTerm, LossTerms};
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::GroundPlane;
@@ -697,28 +698,25 @@ fn mean_scale(plane: &GroundPlane) -> Option<f64> {
     (!kept.is_empty()).then(|| kept.iter().sum::<f64>() / kept.len() as f64)
 }
 
-/// [`initial_nets`] with the device's generator seeded from the config first. The seed and
-/// the draws happen under one process-wide lock, so two runs started at once in one process
-/// (tests, a sweep) each get the weights of their own seed.
+/// [`initial_nets`] with the device's generator seeded from the config first
+/// ([`with_seeded`]), so two runs started at once in one process (tests, a sweep) each get the
+/// weights of their own seed.
 fn seeded_initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainError> {
-    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _guard = INIT
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    device.seed(options.config.seed);
-    let nets = initial_nets(options, device)?;
-    // burn initialises parameters lazily, at their first use: draw them all now, under the
-    // lock, or another run's draws could interleave with this run's first forward.
-    if let Some(s) = &nets.depth {
-        materialize(&s.net);
-    }
-    if let Some(s) = &nets.egomotion {
-        materialize(&s.net);
-    }
-    if let Some(s) = &nets.plane {
-        materialize(&s.net);
-    }
-    Ok(nets)
+    with_seeded(device, options.config.seed, || {
+        let nets = initial_nets(options, device)?;
+        // burn initialises parameters lazily, at their first use: draw them all now, under
+        // the lock, or another run's draws could interleave with this run's first forward.
+        if let Some(s) = &nets.depth {
+            materialize(&s.net);
+        }
+        if let Some(s) = &nets.egomotion {
+            materialize(&s.net);
+        }
+        if let Some(s) = &nets.plane {
+            materialize(&s.net);
+        }
+        Ok(nets)
+    })
 }
 
 /// Runs every lazy parameter initialiser of `net`.
