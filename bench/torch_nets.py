@@ -11,6 +11,12 @@ egomotion net), times the same workloads on the CPU and prints one JSON object:
                                               the full iteration)
   depth_params, egomotion_params              trainable parameters (monoscale checks they
                                               equal its own: the same architectures)
+  isa                                         the instruction sets PyTorch's kernels run
+                                              with: ATen's CPU capability, and the ones
+                                              oneDNN and MKL report (monoscale checks them
+                                              against `--isa`, which sets
+                                              ATEN_CPU_CAPABILITY, ONEDNN_MAX_CPU_ISA and
+                                              MKL_ENABLE_INSTRUCTIONS)
 
 Times are the minimum over the timed runs after one warm-up (the machine may be shared; the
 least disturbed run is the one to compare), as in `monoscale bench nets`.
@@ -20,8 +26,12 @@ Usage: torch_nets.py [--threads 2] [--height 192 --width 640]
 """
 
 import argparse
+import ctypes
 import json
 import math
+import os
+import sys
+import tempfile
 import time
 
 import torch
@@ -169,6 +179,53 @@ def best_time(fn, iters, warmup=1):
     return min(times)
 
 
+def printed_by_native_code(run):
+    """What `run` prints on the process's stdout from C/C++ (oneDNN's and MKL's verbose
+    modes write there, not through Python's sys.stdout)."""
+    with tempfile.TemporaryFile(mode="w+") as capture:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(capture.fileno(), 1)
+        try:
+            run()
+        finally:
+            ctypes.CDLL(None).fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
+        capture.seek(0)
+        return capture.read()
+
+
+def instruction_sets():
+    """The instruction sets PyTorch runs these nets with: ATen's CPU capability (its
+    vectorised kernels), and the ones oneDNN (the convolutions) and MKL (matrix products)
+    print in their verbose modes; None where a library is not built in or printed none."""
+
+    def onednn_conv():
+        with torch.no_grad(), torch.backends.mkldnn.verbose(torch.backends.mkldnn.VERBOSE_ON):
+            F.conv2d(torch.rand(1, 64, 32, 32), torch.rand(64, 64, 3, 3), padding=1)
+
+    def mkl_matmul():
+        with torch.backends.mkl.verbose(torch.backends.mkl.VERBOSE_ON):
+            torch.rand(64, 64) @ torch.rand(64, 64)
+
+    def reported(run, marker):
+        try:
+            text = printed_by_native_code(run)
+        except (RuntimeError, AttributeError):
+            return None
+        for line in text.splitlines():
+            if marker in line:
+                return line.split(marker, 1)[1].strip()
+        return None
+
+    return {
+        "aten": torch.backends.cpu.get_cpu_capability(),
+        "onednn": reported(onednn_conv, "isa:"),
+        "mkl": reported(mkl_matmul, "architecture "),
+    }
+
+
 def param_count(net):
     return sum(p.numel() for p in net.parameters())
 
@@ -185,6 +242,8 @@ def main():
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
+    # Before anything else runs: oneDNN prints its instruction set at its first primitive.
+    isa = instruction_sets()
 
     depth, ego = DepthNet(), EgomotionNet()
     h, w = a.height, a.width
@@ -230,6 +289,7 @@ def main():
         "train_nets_only_s": train,
         "depth_params": param_count(depth),
         "egomotion_params": param_count(ego),
+        "isa": isa,
     }))
 
 

@@ -13,6 +13,7 @@
 
 #[macro_use]
 mod simd;
+pub use simd::instruction_set;
 
 pub mod activation;
 pub mod conv;

@@ -26,6 +26,7 @@ use monoscale_learn::nets::{
 use monoscale_ops::optim::FusedAdamConfig;
 use serde_json::{Value, json};
 
+use crate::bench_isa::IsaLimit;
 use crate::bench_peers::OnnxPeers;
 
 /// What to benchmark.
@@ -88,6 +89,13 @@ pub struct NetsBenchArgs {
     /// The script that times the exported nets in the ONNX runtimes.
     #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/onnx_infer.py"))]
     peer_script: PathBuf,
+    /// The widest instruction set both sides may use: `widest` (each its own best) or
+    /// `avx2`, which holds PyTorch to AVX2 (ATEN_CPU_CAPABILITY, ONEDNN_MAX_CPU_ISA,
+    /// MKL_ENABLE_INSTRUCTIONS; its report is checked) and needs a monoscale built without
+    /// AVX-512 (`cargo build --release -p monoscale --no-default-features`); the ONNX
+    /// runtimes have no such switch and are skipped.
+    #[arg(long, value_enum, default_value_t = IsaLimit::Widest)]
+    isa: IsaLimit,
     /// Load ImageNet weights (torchvision resnet18, .pth or .safetensors) into the depth
     /// encoder before timing (checks the import; timings do not depend on the values).
     #[arg(long)]
@@ -251,22 +259,25 @@ fn run_torch(args: &NetsBenchArgs) -> Result<Value, String> {
             ("--infer-iters", args.infer_iters.to_string()),
             ("--train-iters", args.train_iters.to_string()),
         ],
+        args.isa.torch_env(),
     )
 }
 
-/// Runs a Python benchmark twin `script` with `options` and parses the JSON object on its
-/// last line of output; `Err` says why there is no comparison (`--python none`, the
-/// interpreter missing, the script failing: its last line of stderr).
+/// Runs a Python benchmark twin `script` with `options` and the environment variables `env`
+/// and parses the JSON object on its last line of output; `Err` says why there is no
+/// comparison (`--python none`, the interpreter missing, the script failing: its last line of
+/// stderr).
 pub fn run_python_twin(
     python: &str,
     script: &Path,
     options: &[(&str, String)],
+    env: &[(&str, &str)],
 ) -> Result<Value, String> {
     if python == "none" {
         return Err("--python none".into());
     }
     let mut command = Command::new(python);
-    command.arg(script);
+    command.arg(script).envs(env.iter().copied());
     for (flag, value) in options {
         command.args([flag, value.as_str()]);
     }
@@ -307,8 +318,10 @@ impl Times {
     }
 }
 
-/// Reads the PyTorch twin's times and checks that its nets have monoscale's parameter counts.
-fn torch_times(report: &Value, ours: ParamCounts) -> anyhow::Result<Times> {
+/// Reads the PyTorch twin's times and checks that its nets have monoscale's parameter counts
+/// and that it ran within `isa`.
+fn torch_times(report: &Value, ours: ParamCounts, isa: IsaLimit) -> anyhow::Result<Times> {
+    isa.check_torch(report)?;
     let count = |key: &str| report[key].as_u64().map_or(0, |n| n as usize);
     let theirs = ParamCounts {
         depth: count("depth_params"),
@@ -334,6 +347,11 @@ fn torch_times(report: &Value, ours: ParamCounts) -> anyhow::Result<Times> {
 fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
     let spec: DeviceSpec = args.device.parse()?;
     let device = spec.device()?;
+    let kernels = monoscale_ops::instruction_set();
+    args.isa.check_monoscale(kernels)?;
+    // The ONNX runtimes cannot be held to an instruction set.
+    let peers_wanted =
+        args.peers != "none" && args.python != "none" && args.isa == IsaLimit::Widest;
     // Rounds alternate monoscale and PyTorch so that both sides meet the same load on a
     // shared machine; each side keeps its fastest time per workload.
     let mut ours: Option<Times> = None;
@@ -352,14 +370,14 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         if let Ok(best) = &torch {
             torch = match run_torch(args) {
                 Ok(report) => {
-                    let times = torch_times(&report, counts)?;
+                    let times = torch_times(&report, counts, args.isa)?;
                     let times = best.as_ref().map_or(times, |(_, t)| t.min(times));
                     Ok(Some((report, times)))
                 }
                 Err(why) => Err(why),
             };
         }
-        if args.peers != "none" && args.python != "none" {
+        if peers_wanted {
             let state = peers.get_or_insert_with(|| {
                 OnnxPeers::prepare(
                     (args.height, args.width),
@@ -406,6 +424,8 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         "device": spec.to_string(),
         "cpu_model": cpu_model(),
         "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        "isa_limit": args.isa.name(),
+        "isa": kernels,
         "infer_size": [args.height, args.width],
         "train_size": [args.train_height, args.train_width],
         "train_sample": "3 frames: depth on 3 images, egomotion on 2 forward + 2 inverse pairs",
@@ -426,6 +446,10 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         "peers_skipped": match (&peers, args.peers.as_str(), args.python.as_str()) {
             (_, "none", _) => Some("--peers none".to_string()),
             (_, _, "none") => Some("--python none".to_string()),
+            _ if args.isa != IsaLimit::Widest => Some(format!(
+                "--isa {}: ONNX Runtime and OpenVINO have no switch to hold them to it",
+                args.isa.name()
+            )),
             (Some(Err(why)), _, _) => Some(why.clone()),
             _ => None,
         },
@@ -439,8 +463,11 @@ fn bench_nets(args: &NetsBenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "monoscale bench nets on {} ({} CPUs)",
-        report["device"], report["cpus"]
+        "monoscale bench nets on {} ({} CPUs, {} kernels, --isa {})",
+        report["device"],
+        report["cpus"],
+        kernels,
+        args.isa.name()
     );
     let row = |name: &str, ours: f64, key: &str| {
         let theirs = torch.as_ref().ok().and_then(|t| t[key].as_f64());

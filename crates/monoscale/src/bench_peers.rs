@@ -103,6 +103,7 @@ impl OnnxPeers {
                 ("--runtimes", self.runtimes.clone()),
                 ("--export-dir", self.dir.path().display().to_string()),
             ],
+            &[],
         )?;
         if let Some(skipped) = report["skipped"].as_object() {
             for (name, why) in skipped {

@@ -451,6 +451,7 @@ fn run_torch(args: &TrainBenchArgs) -> Result<Value, String> {
             ("--width-multiplier", args.width_multiplier.to_string()),
             ("--iters", args.iters.to_string()),
         ],
+        &[],
     )
 }
 

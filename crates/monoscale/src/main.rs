@@ -4,6 +4,7 @@
 mod allocator;
 mod bench;
 mod bench_infer;
+mod bench_isa;
 mod bench_peers;
 mod bench_train;
 mod data;

@@ -171,7 +171,8 @@ pub(super) fn geometry(x: [usize; 4], weight: [usize; 4], spec: &ConvSpec) -> Co
 /// The forward kernels (step 2 of the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum ForwardKernel {
-    /// Register-blocked direct convolution (x86-64, AVX-512F).
+    /// Register-blocked direct convolution (x86-64 with AVX-512F or AVX2 + FMA).
+    #[cfg(target_arch = "x86_64")]
     Direct,
     /// Winograd F(4x4, 3x3).
     Winograd,

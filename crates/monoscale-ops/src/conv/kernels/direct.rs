@@ -3,12 +3,15 @@
 //! every input value for a product that does only `C_out` multiplies with each; here the
 //! band's input rows are padded and split into stride phases once, and register blocks of
 //! output channels × output pixels accumulate over all `C_in·k_h·k_w` taps, each tap one
-//! contiguous load per 16 pixels and one fused multiply-add per channel and 16 pixels.
+//! contiguous load per vector of pixels and one fused multiply-add per channel and vector.
 //!
-//! Two register blockings (`C` channels × `V` vectors of 16 pixels): 8 channels × 32 pixels
-//! for the 5x5/7x7 and stride-2 layers with 8–64 outputs (the egomotion net's 8 → 16,
-//! 16 → 32 and 32 → 64 layers, the 3 → 64 stem), and 1 channel × 128 pixels for the 32 → 1
-//! heads, one output channel at a time.
+//! The register blocks exist in AVX-512 (16 pixels per vector, 32 registers) and AVX2 + FMA
+//! (8 pixels, 16 registers), [`DirectIsa`]. Two blockings of `C` channels × `V` vectors each:
+//! a wide one for the 5x5/7x7 and stride-2 layers with 8–64 outputs (the egomotion net's
+//! 8 → 16, 16 → 32 and 32 → 64 layers, the 3 → 64 stem): 8 channels × 32 pixels in
+//! AVX-512, 4 channels × 16 pixels in AVX2 (8 accumulators, 2 pixel vectors and a broadcast
+//! weight in the 16 registers; 4 × 24 needed a 17th and spilled an accumulator every tap);
+//! and a long one for the 32 → 1 heads, one output channel at a time × 8 vectors.
 
 use super::epilogue::Epilogue;
 use super::gemm::SharedMut;
@@ -17,14 +20,56 @@ use super::geometry::{
     split_into_bands,
 };
 use crate::scratch::Scratch;
+use std::sync::OnceLock;
 
-/// The wide blocking: output channels and 16-pixel vectors per register
-/// block (16 AVX-512 accumulators), for layers with 8–64 output channels.
-const WIDE: [usize; 2] = [8, 2];
+/// The vector instruction sets the direct kernel has register blocks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(in crate::conv) enum DirectIsa {
+    /// AVX-512F: 16 pixels per vector, 32 registers. Only in builds with the `avx512`
+    /// feature (the default).
+    Avx512,
+    /// AVX2 + FMA: 8 pixels per vector, 16 registers.
+    Avx2,
+}
 
-/// The long blocking: one output channel × 128 pixels (8 accumulators along one row), for
-/// the heads' few output channels.
+impl DirectIsa {
+    /// The widest one the CPU has and the build allows, detected once; `None` where neither
+    /// is there (the other kernels take these layers).
+    pub(in crate::conv) fn detected() -> Option<Self> {
+        static DETECTED: OnceLock<Option<DirectIsa>> = OnceLock::new();
+        *DETECTED.get_or_init(|| {
+            Self::available()
+                .into_iter()
+                .find(|isa| cfg!(feature = "avx512") || *isa != Self::Avx512)
+        })
+    }
+
+    /// Every one this CPU runs, widest first, whatever the build's features (the tests
+    /// check each against the reference convolution).
+    pub(in crate::conv) fn available() -> Vec<Self> {
+        let mut isas = Vec::new();
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            isas.push(Self::Avx512);
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            isas.push(Self::Avx2);
+        }
+        isas
+    }
+}
+
+/// The wide blockings (output channels, pixel vectors) for layers with 8–64 output
+/// channels: 16 of AVX-512's 32 registers hold accumulators, 8 of AVX2's 16.
+const WIDE_AVX512: [usize; 2] = [8, 2];
+const WIDE_AVX2: [usize; 2] = [4, 2];
+
+/// The long blocking: one output channel × 8 vectors (8 accumulators along one row), for
+/// the heads' few output channels, in either instruction set.
 const LONG: [usize; 2] = [1, 8];
+
+/// Fewest output channels for the wide blockings (below, the long one takes the layer).
+const MIN_WIDE_CHANNELS: usize = 8;
 
 /// Target size of one band's padded, phase-split input rows in `f32`s (1 MiB).
 const ROWS_BUDGET: usize = 256 * 1024;
@@ -34,7 +79,7 @@ const ROWS_BUDGET: usize = 256 * 1024;
 /// the threads want (docs/performance.md, "Kernel thresholds").
 const MAX_OUT_CHANNELS: usize = 64;
 
-/// Fewest taps per output value (`k_h·k_w`) for the [`WIDE`] blocking at stride 1: with 3x3
+/// Fewest taps per output value (`k_h·k_w`) for the wide blockings at stride 1: with 3x3
 /// the im2col copies are cheap next to the product (and Winograd takes the 3x3 layers).
 const MIN_TAPS: usize = 25;
 
@@ -42,27 +87,59 @@ const MIN_TAPS: usize = 25;
 const MAX_LONG_CHANNELS: usize = 4;
 
 /// True for the convolutions the direct kernel computes faster than the other kernels, on
-/// CPUs with AVX-512F: large kernels (5x5 and up) or stride 2 with 8–64 outputs, and any
-/// kernel with at most [`MAX_LONG_CHANNELS`] outputs.
+/// CPUs with AVX-512F or AVX2 + FMA ([`DirectIsa::detected`]): large kernels (5x5 and up)
+/// or stride 2 with 8–64 outputs, and any kernel with at most [`MAX_LONG_CHANNELS`] outputs.
+/// (The thresholds were measured with AVX-512, docs/performance.md "Kernel thresholds".)
 pub(in crate::conv) fn applies(geo: &ConvGeometry) -> bool {
     let wide = (geo.kernel[0] * geo.kernel[1] >= MIN_TAPS || geo.stride == [2, 2])
-        && (WIDE[0]..=MAX_OUT_CHANNELS).contains(&geo.c_out);
-    std::arch::is_x86_feature_detected!("avx512f")
+        && (MIN_WIDE_CHANNELS..=MAX_OUT_CHANNELS).contains(&geo.c_out);
+    DirectIsa::detected().is_some()
         && geo.output().is_some()
         && (wide || geo.c_out <= MAX_LONG_CHANNELS)
 }
 
-/// The forward convolution (same contract as `conv2d_forward`).
+/// The forward convolution (same contract as `conv2d_forward`) in the detected
+/// instruction set; only called where [`applies`] holds.
 pub(super) fn forward(
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
-    if geo.c_out <= MAX_LONG_CHANNELS {
-        forward_blocked::<{ LONG[0] }, { LONG[1] }>(geo, x, weight, epilogue)
-    } else {
-        forward_blocked::<{ WIDE[0] }, { WIDE[1] }>(geo, x, weight, epilogue)
+    let isa = DirectIsa::detected().expect("the direct kernel applies only with AVX-512 or AVX2");
+    forward_in(isa, geo, x, weight, epilogue)
+}
+
+/// [`forward`] in a given instruction set, which the CPU must have
+/// ([`DirectIsa::available`]).
+pub(in crate::conv) fn forward_in(
+    isa: DirectIsa,
+    geo: &ConvGeometry,
+    x: &[f32],
+    weight: &[f32],
+    epilogue: &Epilogue,
+) -> Vec<f32> {
+    assert!(
+        DirectIsa::available().contains(&isa),
+        "the CPU has no {isa:?}"
+    );
+    let long = geo.c_out <= MAX_LONG_CHANNELS;
+    match (isa, long) {
+        (_, true) => forward_blocked::<{ LONG[0] }, { LONG[1] }>(isa, geo, x, weight, epilogue),
+        (DirectIsa::Avx512, false) => {
+            forward_blocked::<{ WIDE_AVX512[0] }, { WIDE_AVX512[1] }>(isa, geo, x, weight, epilogue)
+        }
+        (DirectIsa::Avx2, false) => {
+            forward_blocked::<{ WIDE_AVX2[0] }, { WIDE_AVX2[1] }>(isa, geo, x, weight, epilogue)
+        }
+    }
+}
+
+/// Pixels per vector register.
+const fn lanes(isa: DirectIsa) -> usize {
+    match isa {
+        DirectIsa::Avx512 => 16,
+        DirectIsa::Avx2 => 8,
     }
 }
 
@@ -119,8 +196,9 @@ fn band_rows(geo: &ConvGeometry, pixels: usize) -> usize {
     by_budget.min(balanced).max(1)
 }
 
-/// [`forward`] with register blocks of `C` channels × `V` vectors of 16 pixels.
+/// [`forward`] with register blocks of `C` channels × `V` vectors of pixels.
 fn forward_blocked<const C: usize, const V: usize>(
+    isa: DirectIsa,
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
@@ -132,7 +210,7 @@ fn forward_blocked<const C: usize, const V: usize>(
     let mut out = Vec::with_capacity(len);
     let out_ptr = SharedMut(out.as_mut_ptr());
     let input_len = geo.input_len();
-    let pixels = 16 * V;
+    let pixels = lanes(isa) * V;
     let bands = split_into_bands(geo.batch, out_h, band_rows(geo, pixels));
     for_each_band_chunk(bands, |bands| {
         let mut rows = Scratch::take();
@@ -145,7 +223,7 @@ fn forward_blocked<const C: usize, const V: usize>(
                 out: out_ptr,
                 epilogue,
             };
-            accumulate_band::<C, V>(geo, band, layout, padded, &packed, target);
+            accumulate_band::<C, V>(isa, geo, band, layout, padded, &packed, target);
         }
     });
     // SAFETY: the bands cover every output row of every image, and each band wrote all
@@ -235,6 +313,7 @@ fn split_into_phases(line: &[f32], stride: usize, dst: &mut [f32]) {
 /// through the epilogue while in cache and written to the band's output rows (all channels,
 /// all columns).
 fn accumulate_band<const C: usize, const V: usize>(
+    isa: DirectIsa,
     geo: &ConvGeometry,
     band: &Band,
     layout: RowLayout,
@@ -243,7 +322,7 @@ fn accumulate_band<const C: usize, const V: usize>(
     target: BandTarget,
 ) {
     let [out_h, out_w] = geo.output().expect("valid geometry");
-    let (plane, taps, pixels) = (out_h * out_w, geo.col_rows(), 16 * V);
+    let (plane, taps, pixels) = (out_h * out_w, geo.col_rows(), lanes(isa) * V);
     let offsets = tap_offsets(geo, layout);
     // Every read stays inside `padded`: the last row's widest tap of the last pixel block.
     let last_row = (band.rows.end - 1) * geo.stride[0] - layout.first_row;
@@ -259,11 +338,19 @@ fn accumulate_band<const C: usize, const V: usize>(
         for block in 0..geo.c_out.div_ceil(C) {
             let weights = &packed[block * taps * C..][..taps * C];
             for x0 in (0..out_w).step_by(pixels) {
-                // SAFETY: AVX-512F is present (`applies`), the reads stay inside `padded`
+                let src = &padded[row + x0..];
+                // SAFETY: the CPU has `isa` (`forward_in`), the reads stay inside `padded`
                 // (asserted above), `weights` holds `C` values per offset and `sums` `C` rows
-                // of `16·V`.
+                // of `lanes·V`.
                 unsafe {
-                    avx512::block_sums::<C, V>(&padded[row + x0..], &offsets, weights, &mut sums);
+                    match isa {
+                        DirectIsa::Avx512 => {
+                            avx512::block_sums::<C, V>(src, &offsets, weights, &mut sums)
+                        }
+                        DirectIsa::Avx2 => {
+                            avx2::block_sums::<C, V>(src, &offsets, weights, &mut sums)
+                        }
+                    }
                 }
                 let width = pixels.min(out_w - x0);
                 let channels = (block * C..geo.c_out).take(C);
@@ -298,49 +385,77 @@ fn tap_offsets(geo: &ConvGeometry, layout: RowLayout) -> Vec<usize> {
     offsets
 }
 
-/// The register block in AVX-512 intrinsics: the compilers' vectorisers turn the portable
-/// loop nest into gathers across taps instead of keeping the accumulators in registers.
-mod avx512 {
-    use std::arch::x86_64::{
-        __m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps,
-        _mm512_storeu_ps,
-    };
+/// One register block's sums in one instruction set's intrinsics, as a module of that name
+/// (the compilers' vectorisers turn the portable loop nest into gathers across taps instead
+/// of keeping the accumulators in registers).
+macro_rules! register_block {
+    ($module:ident, $features:literal, $lanes:literal, $vector:ident,
+     $zero:ident, $load:ident, $broadcast:ident, $fmadd:ident, $store:ident) => {
+        mod $module {
+            use std::arch::x86_64::{$broadcast, $fmadd, $load, $store, $vector, $zero};
 
-    /// `sums[o][x] = Σ_t w[t][o] · padded[offsets[t] + x]` for the `C` channels `o` and
-    /// `16·V` pixels `x` of one block.
-    ///
-    /// # Safety
-    /// The CPU has AVX-512F; `offsets[t] + 16·V ≤ padded.len()` for every `t`; `weights`
-    /// holds `C` values per offset; `sums` holds `C · 16·V` values.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn block_sums<const C: usize, const V: usize>(
-        padded: &[f32],
-        offsets: &[usize],
-        weights: &[f32],
-        sums: &mut [f32],
-    ) {
-        debug_assert!(weights.len() >= offsets.len() * C);
-        debug_assert!(sums.len() >= C * V * 16);
-        let mut acc = [[_mm512_setzero_ps(); V]; C];
-        for (tap, &offset) in offsets.iter().enumerate() {
-            debug_assert!(offset + 16 * V <= padded.len());
-            // SAFETY: in bounds by the contract.
-            let v: [__m512; V] = std::array::from_fn(|k| unsafe {
-                _mm512_loadu_ps(padded.as_ptr().add(offset + 16 * k))
-            });
-            for (o, acc) in acc.iter_mut().enumerate() {
-                // SAFETY: in bounds by the contract.
-                let w = _mm512_set1_ps(unsafe { *weights.get_unchecked(tap * C + o) });
-                for (a, v) in acc.iter_mut().zip(v) {
-                    *a = _mm512_fmadd_ps(v, w, *a);
+            #[doc = concat!("`sums[o][x] = Σ_t w[t][o] · padded[offsets[t] + x]` for the `C` ",
+                        "channels `o` and `", stringify!($lanes), "·V` pixels `x` of one block.")]
+            ///
+            /// # Safety
+            #[doc = concat!("The CPU has ", $features, "; `offsets[t] + ", stringify!($lanes),
+                        "·V ≤ padded.len()` for every `t`; `weights` holds `C` values per offset; ",
+                        "`sums` holds `C · ", stringify!($lanes), "·V` values.")]
+            #[target_feature(enable = $features)]
+            pub(super) unsafe fn block_sums<const C: usize, const V: usize>(
+                padded: &[f32],
+                offsets: &[usize],
+                weights: &[f32],
+                sums: &mut [f32],
+            ) {
+                const LANES: usize = $lanes;
+                debug_assert!(weights.len() >= offsets.len() * C);
+                debug_assert!(sums.len() >= C * V * LANES);
+                let mut acc = [[$zero(); V]; C];
+                for (tap, &offset) in offsets.iter().enumerate() {
+                    debug_assert!(offset + LANES * V <= padded.len());
+                    // SAFETY: in bounds by the contract.
+                    let v: [$vector; V] = std::array::from_fn(|k| unsafe {
+                        $load(padded.as_ptr().add(offset + LANES * k))
+                    });
+                    for (o, acc) in acc.iter_mut().enumerate() {
+                        // SAFETY: in bounds by the contract.
+                        let w = $broadcast(unsafe { *weights.get_unchecked(tap * C + o) });
+                        for (a, v) in acc.iter_mut().zip(v) {
+                            *a = $fmadd(v, w, *a);
+                        }
+                    }
+                }
+                for (o, acc) in acc.into_iter().enumerate() {
+                    for (k, a) in acc.into_iter().enumerate() {
+                        // SAFETY: in bounds by the contract.
+                        unsafe { $store(sums.as_mut_ptr().add((o * V + k) * LANES), a) };
+                    }
                 }
             }
         }
-        for (o, acc) in acc.into_iter().enumerate() {
-            for (k, a) in acc.into_iter().enumerate() {
-                // SAFETY: in bounds by the contract.
-                unsafe { _mm512_storeu_ps(sums.as_mut_ptr().add((o * V + k) * 16), a) };
-            }
-        }
-    }
+    };
 }
+
+register_block!(
+    avx512,
+    "avx512f",
+    16,
+    __m512,
+    _mm512_setzero_ps,
+    _mm512_loadu_ps,
+    _mm512_set1_ps,
+    _mm512_fmadd_ps,
+    _mm512_storeu_ps
+);
+register_block!(
+    avx2,
+    "avx2,fma",
+    8,
+    __m256,
+    _mm256_setzero_ps,
+    _mm256_loadu_ps,
+    _mm256_set1_ps,
+    _mm256_fmadd_ps,
+    _mm256_storeu_ps
+);

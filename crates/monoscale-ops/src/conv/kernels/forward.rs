@@ -158,8 +158,6 @@ pub fn conv2d_forward(
     match forward_kernel(geo) {
         #[cfg(target_arch = "x86_64")]
         ForwardKernel::Direct => direct::forward(geo, x, weight, epilogue),
-        #[cfg(not(target_arch = "x86_64"))]
-        ForwardKernel::Direct => unreachable!("the direct kernel is x86-64 only"),
         ForwardKernel::Winograd => winograd::forward(geo, ConvInput::Plain(x), weight, epilogue),
         ForwardKernel::ChannelSplit => forward_by_channels(geo, x, weight, epilogue),
         ForwardKernel::Banded => forward_banded(geo, x, weight, epilogue),

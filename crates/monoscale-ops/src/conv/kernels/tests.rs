@@ -6,6 +6,7 @@ use rand::{RngExt, SeedableRng, rngs::StdRng};
 
 use super::backward::transposed_geometry;
 use super::forward::forward_by_channels;
+#[cfg(target_arch = "x86_64")]
 use super::geometry::STREAMED_MAX_OUT;
 use super::im2col::splits_columns;
 use super::*;
@@ -146,7 +147,7 @@ fn the_test_geometries_reach_every_kernel() {
         .count();
     assert_eq!(transposed, 1, "an input gradient through Winograd");
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
+    if direct::DirectIsa::detected().is_some() {
         let direct = |wide: bool| {
             let blocking = |g: &ConvGeometry| (g.c_out > STREAMED_MAX_OUT) == wide;
             all.iter()
@@ -186,6 +187,41 @@ fn forward_matches_the_direct_convolution() {
             assert_close(&ours, &naive_forward(&geo, &x, &w, bias), "forward", &geo);
         }
     }
+}
+
+/// Each instruction set's register blocks on their own: a build takes only the widest the
+/// CPU has, so the AVX2 blocks would otherwise go untested on an AVX-512 machine.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn direct_kernel_matches_the_direct_convolution_in_every_instruction_set() {
+    let isas = direct::DirectIsa::available();
+    if isas.is_empty() {
+        eprintln!("skipped: this CPU has neither AVX-512F nor AVX2 + FMA");
+        return;
+    }
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut checked = 0;
+    // The wide and long blockings, both borders, strides 1 and 2, partial channel and pixel
+    // blocks, ReLU after a bias.
+    for geo in geometries().into_iter().filter(direct::applies) {
+        let x = random(&mut rng, geo.batch * geo.input_len());
+        let w = random(&mut rng, geo.c_out * geo.col_rows());
+        let b = random(&mut rng, geo.c_out);
+        let reference: Vec<f64> = naive_forward(&geo, &x, &w, Some(&b))
+            .into_iter()
+            .map(|v| v.max(0.0))
+            .collect();
+        let epilogue = Epilogue::new(Some(&b), Activation::Relu);
+        for &isa in &isas {
+            let ours = direct::forward_in(isa, &geo, &x, &w, &epilogue);
+            assert_close(&ours, &reference, &format!("direct {isa:?}"), &geo);
+            checked += 1;
+        }
+    }
+    assert!(
+        checked >= 7 * isas.len(),
+        "{checked} direct convolutions checked"
+    );
 }
 
 #[test]
