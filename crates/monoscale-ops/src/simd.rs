@@ -24,11 +24,10 @@ macro_rules! simd_kernel {
 pub fn instruction_set() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
-        if cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f") {
+        if avx512_in_use() {
             return "avx512";
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
+        if avx2_fma_on_cpu() {
             return "avx2";
         }
     }
@@ -37,6 +36,19 @@ pub fn instruction_set() -> &'static str {
         return "neon";
     }
     "portable"
+}
+
+/// True where the CPU has AVX-512F and the build has the AVX-512 kernels (the `avx512`
+/// feature): when those kernels run.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn avx512_in_use() -> bool {
+    cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f")
+}
+
+/// True where the CPU has AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn avx2_fma_on_cpu() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// [`simd_kernel!`] without the AVX-512 clone (a build without the `avx512` feature).

@@ -20,7 +20,7 @@ use super::geometry::{
     split_into_bands,
 };
 use crate::scratch::Scratch;
-use std::sync::OnceLock;
+use crate::simd::{avx2_fma_on_cpu, avx512_in_use};
 
 /// The vector instruction sets the direct kernel has register blocks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,29 +33,35 @@ pub(in crate::conv) enum DirectIsa {
 }
 
 impl DirectIsa {
-    /// The widest one the CPU has and the build allows, detected once; `None` where neither
-    /// is there (the other kernels take these layers).
+    /// The widest one the CPU has and the build allows (the same choice as
+    /// `crate::instruction_set`); `None` where neither is there (the other kernels take these
+    /// layers).
     pub(in crate::conv) fn detected() -> Option<Self> {
-        static DETECTED: OnceLock<Option<DirectIsa>> = OnceLock::new();
-        *DETECTED.get_or_init(|| {
-            Self::available()
-                .into_iter()
-                .find(|isa| cfg!(feature = "avx512") || *isa != Self::Avx512)
-        })
+        if avx512_in_use() {
+            Some(Self::Avx512)
+        } else if avx2_fma_on_cpu() {
+            Some(Self::Avx2)
+        } else {
+            None
+        }
+    }
+
+    /// Whether this CPU runs the instruction set, whatever the build's features.
+    fn on_cpu(self) -> bool {
+        match self {
+            Self::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            Self::Avx2 => avx2_fma_on_cpu(),
+        }
     }
 
     /// Every one this CPU runs, widest first, whatever the build's features (the tests
     /// check each against the reference convolution).
+    #[cfg(test)]
     pub(in crate::conv) fn available() -> Vec<Self> {
-        let mut isas = Vec::new();
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            isas.push(Self::Avx512);
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            isas.push(Self::Avx2);
-        }
-        isas
+        [Self::Avx512, Self::Avx2]
+            .into_iter()
+            .filter(|isa| isa.on_cpu())
+            .collect()
     }
 }
 
@@ -110,8 +116,7 @@ pub(super) fn forward(
     forward_in(isa, geo, x, weight, epilogue)
 }
 
-/// [`forward`] in a given instruction set, which the CPU must have
-/// ([`DirectIsa::available`]).
+/// [`forward`] in a given instruction set, which the CPU must have.
 pub(in crate::conv) fn forward_in(
     isa: DirectIsa,
     geo: &ConvGeometry,
@@ -119,10 +124,7 @@ pub(in crate::conv) fn forward_in(
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
-    assert!(
-        DirectIsa::available().contains(&isa),
-        "the CPU has no {isa:?}"
-    );
+    assert!(isa.on_cpu(), "the CPU has no {isa:?}");
     let long = geo.c_out <= MAX_LONG_CHANNELS;
     match (isa, long) {
         (_, true) => forward_blocked::<{ LONG[0] }, { LONG[1] }>(isa, geo, x, weight, epilogue),
