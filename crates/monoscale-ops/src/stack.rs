@@ -6,10 +6,9 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
 use burn::tensor::{DType, Tensor};
 use burn_flex::FlexTensor;
-use rayon::prelude::*;
 
 use crate::flex_values::{f32_values, from_values};
-use crate::zeros::zeros;
+use crate::zeros::filled_in_chunks;
 
 /// `cat([(first − mean) / std, (second − mean) / std, raw], channels)`: two images
 /// normalised and a map taken as it is. On Flex without autodiff one parallel pass writes the
@@ -86,17 +85,14 @@ impl StackBackend for Flex {
             .enumerate()
             .flat_map(|(part, &c)| (0..c).map(move |channel| (part, channel)))
             .collect();
-        let mut out = zeros(batch * total * plane);
-        out.par_chunks_mut(plane.max(1))
-            .enumerate()
-            .for_each(|(index, dst)| {
-                let (b, (part, channel)) = (index / total, sources[index % total]);
-                let src = &values[part][(channels[part] * b + channel) * plane..][..plane];
-                match parts[part].1 {
-                    true => normalize_plane(src, dst, mean as f32, std as f32),
-                    false => dst.copy_from_slice(src),
-                }
-            });
+        let out = filled_in_chunks(batch * total * plane, plane, |index, dst| {
+            let (b, (part, channel)) = (index / total, sources[index % total]);
+            let src = &values[part][(channels[part] * b + channel) * plane..][..plane];
+            match parts[part].1 {
+                true => normalize_plane(src, dst, mean as f32, std as f32),
+                false => dst.copy_from_slice(src),
+            }
+        });
         from_values(out, [batch, total, h, w])
     }
 }

@@ -2,7 +2,10 @@
 //!
 //! Why: `vec![0.0; n]` zero-fills on the calling thread (glibc's `calloc` has to clear heap
 //! memory it reuses), and with the kernels' outputs of up to 16 MB per feature map that
-//! serial fill left the second core idle for ~5 % of an inference pass.
+//! serial fill left the second core idle for ~5 % of an inference pass. Where a kernel writes
+//! its output chunk by chunk, [`filled_in_chunks`] clears each chunk in the task that writes
+//! it, while it is in cache, instead of in a pass over the whole buffer first (that pass
+//! took about 5 % of the egomotion net's inference).
 
 use std::mem::MaybeUninit;
 
@@ -26,6 +29,29 @@ pub(crate) fn zeros<T: Copy + Default + Send>(len: usize) -> Vec<T> {
     values
 }
 
+/// `len` values written chunk by chunk on the thread pool: chunk `i` (`chunk` values, the last
+/// one shorter) is zeroed and handed to `fill(i, chunk)` in the same task.
+pub(crate) fn filled_in_chunks<T: Copy + Default + Send>(
+    len: usize,
+    chunk: usize,
+    fill: impl Fn(usize, &mut [T]) + Sync + Send,
+) -> Vec<T> {
+    let mut values = Vec::with_capacity(len);
+    values.spare_capacity_mut()[..len]
+        .par_chunks_mut(chunk.max(1))
+        .enumerate()
+        .for_each(|(i, part)| {
+            part.fill(MaybeUninit::new(T::default()));
+            // SAFETY: every element of `part` was initialised just above, and
+            // `MaybeUninit<T>` has the layout of `T`.
+            let part = unsafe { &mut *(std::ptr::from_mut(part) as *mut [T]) };
+            fill(i, part);
+        });
+    // SAFETY: the chunks cover the first `len` elements, all initialised above.
+    unsafe { values.set_len(len) };
+    values
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -38,6 +64,21 @@ mod tests {
             assert!(values.iter().all(|v| v.to_bits() == 0), "len {len}");
             let indices: Vec<u32> = zeros(len);
             assert!(indices.iter().all(|&i| i == 0), "len {len}");
+        }
+    }
+
+    #[test]
+    fn every_chunk_is_zeroed_and_handed_over_once_with_its_index() {
+        for (len, chunk) in [(0, 4), (1, 4), (10, 4), (12, 4), (7, 0)] {
+            let values: Vec<u32> = filled_in_chunks(len, chunk, |i, part| {
+                assert!(part.iter().all(|&v| v == 0), "chunk {i} not zeroed");
+                for v in part.iter_mut() {
+                    *v = i as u32 + 1;
+                }
+            });
+            let chunk = chunk.max(1);
+            let expected: Vec<u32> = (0..len).map(|j| (j / chunk) as u32 + 1).collect();
+            assert_eq!(values, expected, "len {len}, chunk {chunk}");
         }
     }
 }

@@ -11,7 +11,7 @@
 
 use rayon::prelude::*;
 
-use crate::zeros::zeros;
+use crate::zeros::filled_in_chunks;
 
 use crate::activation::Activation;
 
@@ -127,11 +127,14 @@ pub fn batch_norm_train_forward(
         epsilon,
         activation == Activation::Relu,
     );
-    let mut out = zeros(x.len());
-    out.par_chunks_mut(shape.plane.max(1))
-        .zip(x.par_chunks(shape.plane.max(1)))
-        .enumerate()
-        .for_each(|(p, (out, x))| normalize_plane(x, affine[p % shape.channels], out));
+    let plane = shape.plane.max(1);
+    let out = filled_in_chunks(x.len(), plane, |p, out| {
+        normalize_plane(
+            &x[p * plane..][..out.len()],
+            affine[p % shape.channels],
+            out,
+        )
+    });
     (out, stats)
 }
 
@@ -184,16 +187,15 @@ pub fn batch_norm_train_backward(
             ((slope) as f32, (-scale * sums[c].0 / samples) as f32)
         })
         .collect();
-    let mut grad_x = zeros(x.len());
-    grad_x
-        .par_chunks_mut(shape.plane.max(1))
-        .zip(x.par_chunks(shape.plane.max(1)))
-        .zip(grad_out.par_chunks(shape.plane.max(1)))
-        .enumerate()
-        .for_each(|(p, ((dx, x), g))| {
-            let c = p % shape.channels;
-            input_gradient_plane(x, g, affine[c], coefficients[c], dx);
-        });
+    let plane = shape.plane.max(1);
+    let grad_x = filled_in_chunks(x.len(), plane, |p, dx| {
+        let (x, g) = (
+            &x[p * plane..][..dx.len()],
+            &grad_out[p * plane..][..dx.len()],
+        );
+        let c = p % shape.channels;
+        input_gradient_plane(x, g, affine[c], coefficients[c], dx);
+    });
     (grad_x, grad_gamma, grad_beta)
 }
 
@@ -322,14 +324,11 @@ pub fn group_norm_forward(
         .unzip();
     let stats = BatchStatistics { mean, variance };
     let relu = activation == Activation::Relu;
-    let mut out = zeros(x.len());
-    out.par_chunks_mut(shape.plane.max(1))
-        .zip(x.par_chunks(shape.plane.max(1)))
-        .enumerate()
-        .for_each(|(p, (out, x))| {
-            let affine = group_affine(shape, groups, &stats, (gamma, beta), (epsilon, relu), p);
-            normalize_plane(x, affine, out);
-        });
+    let plane = shape.plane.max(1);
+    let out = filled_in_chunks(x.len(), plane, |p, out| {
+        let affine = group_affine(shape, groups, &stats, (gamma, beta), (epsilon, relu), p);
+        normalize_plane(&x[p * plane..][..out.len()], affine, out);
+    });
     (out, stats)
 }
 
@@ -399,20 +398,18 @@ pub fn group_norm_backward(
         group_sums[group].1 += gamma_c * sum_gx * inv_std[group];
     }
     let count = (shape.channels / groups * shape.plane).max(1) as f64;
-    let mut grad_x = zeros(x.len());
-    grad_x
-        .par_chunks_mut(plane)
-        .zip(x.par_chunks(plane))
-        .zip(grad_out.par_chunks(plane))
-        .enumerate()
-        .for_each(|(p, ((dx, x), g))| {
-            let group = group_of(shape, groups, p);
-            let inv = inv_std[group];
-            // ∂x = γ_c·inv·g − inv·Σ∂x̂/n − (x − μ)·inv²·Σ∂x̂·x̂/n.
-            let slope = -inv * inv * group_sums[group].1 / count;
-            let offset = -inv * group_sums[group].0 / count;
-            input_gradient_plane(x, g, affine[p], (slope as f32, offset as f32), dx);
-        });
+    let grad_x = filled_in_chunks(x.len(), plane, |p, dx| {
+        let (x, g) = (
+            &x[p * plane..][..dx.len()],
+            &grad_out[p * plane..][..dx.len()],
+        );
+        let group = group_of(shape, groups, p);
+        let inv = inv_std[group];
+        // ∂x = γ_c·inv·g − inv·Σ∂x̂/n − (x − μ)·inv²·Σ∂x̂·x̂/n.
+        let slope = -inv * inv * group_sums[group].1 / count;
+        let offset = -inv * group_sums[group].0 / count;
+        input_gradient_plane(x, g, affine[p], (slope as f32, offset as f32), dx);
+    });
     let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
     (grad_x, to_f32(grad_gamma), to_f32(grad_beta))
 }
@@ -422,14 +419,11 @@ pub fn group_norm_backward(
 pub fn standardize_rows(row_len: usize, values: &[f32], epsilon: f64) -> Vec<f32> {
     let row_len = row_len.max(1);
     let count = row_len as f64;
-    let mut out = zeros(values.len());
-    out.par_chunks_mut(row_len)
-        .zip(values.par_chunks(row_len))
-        .for_each(|(out, row)| {
-            let mean = sum_shifted(row, 0.0, 1) / count;
-            let variance = sum_shifted(row, mean as f32, 2) / count;
-            let affine = PlaneAffine::new(mean as f32, variance as f32, (1.0, 0.0), epsilon, false);
-            normalize_plane(row, affine, out);
-        });
-    out
+    filled_in_chunks(values.len(), row_len, |r, out| {
+        let row = &values[r * row_len..][..out.len()];
+        let mean = sum_shifted(row, 0.0, 1) / count;
+        let variance = sum_shifted(row, mean as f32, 2) / count;
+        let affine = PlaneAffine::new(mean as f32, variance as f32, (1.0, 0.0), epsilon, false);
+        normalize_plane(row, affine, out);
+    })
 }

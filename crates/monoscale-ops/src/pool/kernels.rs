@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 
 use crate::scratch::Scratch;
-use crate::zeros::zeros;
+use crate::zeros::{filled_in_chunks, zeros};
 
 use crate::window::inside_outputs;
 
@@ -60,11 +60,12 @@ impl PoolGeometry {
 /// Max pooling of every plane: `[planes, H, W]` to `[planes, H_out, W_out]`. The geometry must
 /// be valid and `x` sized to it.
 pub fn max_pool_forward(geo: &PoolGeometry, x: &[f32]) -> Vec<f32> {
-    let mut out = zeros(geo.planes * geo.output_plane_len());
-    out.par_chunks_mut(geo.output_plane_len().max(1))
-        .zip(x.par_chunks(geo.plane_len().max(1)))
-        .for_each(|(out, plane)| pool_plane(geo, plane, out, None));
-    out
+    let plane = geo.plane_len();
+    filled_in_chunks(
+        geo.planes * geo.output_plane_len(),
+        geo.output_plane_len(),
+        |p, out| pool_plane(geo, &x[p * plane..][..plane], out, None),
+    )
 }
 
 /// [`max_pool_forward`] and, per output, the index of its maximum within its input plane

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use crate::zeros::zeros;
+use crate::zeros::{filled_in_chunks, zeros};
 
 /// Planes (batch × channels) and the input plane's height and width.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,27 +29,23 @@ impl UpsampleShape {
 /// `[planes, h, w]`, `skip` (when given) and the result `[planes, 2h, 2w]`.
 pub fn upsample_forward(shape: UpsampleShape, x: &[f32], skip: Option<&[f32]>) -> Vec<f32> {
     let w = shape.input[1];
-    let mut out = zeros(shape.planes * shape.output_plane());
     // One input row makes two output rows of 2w.
-    out.par_chunks_mut(4 * w.max(1))
-        .zip(x.par_chunks(w.max(1)))
-        .enumerate()
-        .for_each(|(r, (out, x))| {
-            let (top, bottom) = out.split_at_mut(2 * w);
-            match skip {
-                Some(skip) => {
-                    let skip = &skip[r * 4 * w..][..4 * w];
-                    let (skip_top, skip_bottom) = skip.split_at(2 * w);
-                    duplicate_add(x, skip_top, top);
-                    duplicate_add(x, skip_bottom, bottom);
-                }
-                None => {
-                    duplicate(x, top);
-                    bottom.copy_from_slice(top);
-                }
+    filled_in_chunks(shape.planes * shape.output_plane(), 4 * w, |r, out| {
+        let x = &x[r * w..][..w];
+        let (top, bottom) = out.split_at_mut(2 * w);
+        match skip {
+            Some(skip) => {
+                let skip = &skip[r * 4 * w..][..4 * w];
+                let (skip_top, skip_bottom) = skip.split_at(2 * w);
+                duplicate_add(x, skip_top, top);
+                duplicate_add(x, skip_bottom, bottom);
             }
-        });
-    out
+            None => {
+                duplicate(x, top);
+                bottom.copy_from_slice(top);
+            }
+        }
+    })
 }
 
 /// The gradient with respect to `x` of [`upsample_forward`]: `grad_x[i, j]` is the sum of

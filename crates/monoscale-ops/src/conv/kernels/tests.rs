@@ -106,6 +106,7 @@ fn geometries() -> Vec<ConvGeometry> {
         reflect(g(2, 3, 4, [5, 7], [3, 3], [1, 1], [1, 1])), // the decoder's convs
         reflect(g(1, 2, 3, [2, 2], [3, 3], [1, 1], [1, 1])), // smallest reflectable side
         reflect(g(1, 3, 2, [6, 9], [5, 5], [2, 1], [2, 3])),
+        reflect(g(1, 3, 3, [7, 12], [3, 3], [2, 2], [1, 1])), // mirrored columns, split in phases
         // More than STREAMED_MAX_OUT output channels: im2col + matrix product.
         reflect(g(2, 4, 7, [6, 5], [3, 3], [1, 1], [1, 1])),
         g(1, 3, 6, [7, 8], [3, 2], [2, 1], [1, 0]),
