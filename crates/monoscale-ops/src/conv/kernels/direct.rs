@@ -16,7 +16,7 @@
 use super::epilogue::Epilogue;
 use super::gemm::SharedMut;
 use super::geometry::{
-    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, padded_source_row,
+    Band, ConvGeometry, fill_border_columns, for_each_band_chunk, gcd, padded_source_row,
     split_into_bands,
 };
 use crate::scratch::Scratch;
@@ -185,17 +185,23 @@ impl RowLayout {
     }
 }
 
-/// Output rows per band: the padded rows within [`ROWS_BUDGET`], and at least two bands per
-/// thread so the threads share the rows evenly.
-fn band_rows(geo: &ConvGeometry, pixels: usize) -> usize {
+/// Output rows per band when each padded input row holds `row_len` values: the band's padded
+/// rows within [`ROWS_BUDGET`], at least two bands per thread, and a number of bands the
+/// threads' chunks (`for_each_band_chunk`) share equally: with 5 bands of 21 rows for 2
+/// threads, one thread had 63 of the egomotion net's 96 rows and the layer ran 1.35x faster
+/// on 2 threads than on 1.
+fn band_rows(geo: &ConvGeometry, row_len: usize) -> usize {
     let [out_h, _] = geo.output().expect("valid geometry");
-    let layout = RowLayout::of(geo, &(0..1), pixels);
-    let per_input_row = geo.c_in * layout.row_len();
+    let per_input_row = geo.c_in * row_len;
     let budget_rows = (ROWS_BUDGET / per_input_row.max(1)).saturating_sub(geo.kernel[0]);
     let by_budget = (budget_rows / geo.stride[0].max(1)).max(1);
-    let shares = 2 * rayon::current_num_threads().max(1);
-    let balanced = out_h.div_ceil(shares.div_ceil(geo.batch.max(1)));
-    by_budget.min(balanced).max(1)
+    let threads = rayon::current_num_threads().max(1);
+    let batch = geo.batch.max(1);
+    let at_least = out_h.div_ceil(by_budget).max((2 * threads).div_ceil(batch));
+    // Per image, a multiple of the threads over what the batch already spreads.
+    let step = threads / gcd(threads, batch);
+    let bands = at_least.next_multiple_of(step).min(out_h.max(1));
+    out_h.div_ceil(bands).max(1)
 }
 
 /// [`forward`] with register blocks of `C` channels × `V` vectors of pixels.
@@ -213,7 +219,8 @@ fn forward_blocked<const C: usize, const V: usize>(
     let out_ptr = SharedMut(out.as_mut_ptr());
     let input_len = geo.input_len();
     let pixels = lanes(isa) * V;
-    let bands = split_into_bands(geo.batch, out_h, band_rows(geo, pixels));
+    let row_len = RowLayout::of(geo, &(0..1), pixels).row_len();
+    let bands = split_into_bands(geo.batch, out_h, band_rows(geo, row_len));
     for_each_band_chunk(bands, |bands| {
         let mut rows = Scratch::take();
         for band in bands {
@@ -240,6 +247,35 @@ fn forward_blocked<const C: usize, const V: usize>(
 struct BandTarget<'a> {
     out: SharedMut,
     epilogue: &'a Epilogue<'a>,
+}
+
+impl BandTarget<'_> {
+    /// Writes one output row of a channel block: `sums` holds one row of `row_len` values
+    /// (the row's width or more) per output channel from `first_channel`, as many as the
+    /// block and `C_out` allow, for output row `oy` of image `image`. Each row goes through the
+    /// epilogue and into the output.
+    fn write_rows(
+        &self,
+        geo: &ConvGeometry,
+        [image, oy]: [usize; 2],
+        first_channel: usize,
+        row_len: usize,
+        sums: &mut [f32],
+    ) {
+        let [out_h, out_w] = geo.output().expect("valid geometry");
+        let plane = out_h * out_w;
+        for (sums, channel) in sums.chunks_exact_mut(row_len).zip(first_channel..geo.c_out) {
+            let start = (image * geo.c_out + channel) * plane + oy * out_w;
+            let values = &mut sums[..out_w];
+            self.epilogue.apply(values, channel, start);
+            // SAFETY: `start .. start + out_w` is row `oy` of channel `channel` of the output,
+            // written by this band only.
+            unsafe {
+                let dst = self.out.get().add(start);
+                std::ptr::copy_nonoverlapping(values.as_ptr(), dst, out_w);
+            }
+        }
+    }
 }
 
 /// The weight as `[block][C_in][k_h][k_w][channels]` (channels past `C_out` zero), so that
@@ -323,8 +359,8 @@ fn accumulate_band<const C: usize, const V: usize>(
     packed: &[f32],
     target: BandTarget,
 ) {
-    let [out_h, out_w] = geo.output().expect("valid geometry");
-    let (plane, taps, pixels) = (out_h * out_w, geo.col_rows(), lanes(isa) * V);
+    let [_, out_w] = geo.output().expect("valid geometry");
+    let (taps, pixels) = (geo.col_rows(), lanes(isa) * V);
     let offsets = tap_offsets(geo, layout);
     // Every read stays inside `padded`: the last row's widest tap of the last pixel block.
     let last_row = (band.rows.end - 1) * geo.stride[0] - layout.first_row;
@@ -334,40 +370,32 @@ fn accumulate_band<const C: usize, const V: usize>(
         last_read + widest + pixels <= padded.len(),
         "direct conv reads past its rows"
     );
-    let mut sums = vec![0.0f32; C * pixels];
+    // One output row of the block's `C` channels, each `row_stride` long (whole pixel
+    // blocks), put through the epilogue once per channel and row.
+    let row_stride = out_w.next_multiple_of(pixels);
+    let mut sums = vec![0.0f32; C * row_stride];
     for oy in band.rows.clone() {
         let row = (oy * geo.stride[0] - layout.first_row) * layout.row_len();
         for block in 0..geo.c_out.div_ceil(C) {
             let weights = &packed[block * taps * C..][..taps * C];
             for x0 in (0..out_w).step_by(pixels) {
                 let src = &padded[row + x0..];
+                let dst = &mut sums[x0..];
                 // SAFETY: the CPU has `isa` (`forward_in`), the reads stay inside `padded`
-                // (asserted above), `weights` holds `C` values per offset and `sums` `C` rows
-                // of `lanes·V`.
+                // (asserted above), `weights` holds `C` values per offset, and `dst` holds `C`
+                // rows of `row_stride` from `x0`, of which `lanes·V` are written.
                 unsafe {
                     match isa {
                         DirectIsa::Avx512 => {
-                            avx512::block_sums::<C, V>(src, &offsets, weights, &mut sums)
+                            avx512::block_sums::<C, V>(src, &offsets, weights, dst, row_stride)
                         }
                         DirectIsa::Avx2 => {
-                            avx2::block_sums::<C, V>(src, &offsets, weights, &mut sums)
+                            avx2::block_sums::<C, V>(src, &offsets, weights, dst, row_stride)
                         }
-                    }
-                }
-                let width = pixels.min(out_w - x0);
-                let channels = (block * C..geo.c_out).take(C);
-                for (sums, channel) in sums.chunks_exact_mut(pixels).zip(channels) {
-                    let start = (band.image * geo.c_out + channel) * plane + oy * out_w + x0;
-                    let values = &mut sums[..width];
-                    target.epilogue.apply(values, channel, start);
-                    // SAFETY: `start .. start + width` lies in the output (channel < C_out,
-                    // row < H_out, x0 + width ≤ W_out) and is written by this band only.
-                    unsafe {
-                        let dst = target.out.get().add(start);
-                        std::ptr::copy_nonoverlapping(values.as_ptr(), dst, width);
                     }
                 }
             }
+            target.write_rows(geo, [band.image, oy], block * C, row_stride, &mut sums);
         }
     }
 }
@@ -396,23 +424,25 @@ macro_rules! register_block {
         mod $module {
             use std::arch::x86_64::{$broadcast, $fmadd, $load, $store, $vector, $zero};
 
-            #[doc = concat!("`sums[o][x] = Σ_t w[t][o] · padded[offsets[t] + x]` for the `C` ",
-                        "channels `o` and `", stringify!($lanes), "·V` pixels `x` of one block.")]
+            #[doc = concat!("`sums[o·row_stride + x] = Σ_t w[t][o] · padded[offsets[t] + x]` for ",
+                        "the `C` channels `o` and `", stringify!($lanes), "·V` pixels `x` of one ",
+                        "block.")]
             ///
             /// # Safety
             #[doc = concat!("The CPU has ", $features, "; `offsets[t] + ", stringify!($lanes),
                         "·V ≤ padded.len()` for every `t`; `weights` holds `C` values per offset; ",
-                        "`sums` holds `C · ", stringify!($lanes), "·V` values.")]
+                        "`sums` holds `(C − 1)·row_stride + ", stringify!($lanes), "·V` values.")]
             #[target_feature(enable = $features)]
             pub(super) unsafe fn block_sums<const C: usize, const V: usize>(
                 padded: &[f32],
                 offsets: &[usize],
                 weights: &[f32],
                 sums: &mut [f32],
+                row_stride: usize,
             ) {
                 const LANES: usize = $lanes;
                 debug_assert!(weights.len() >= offsets.len() * C);
-                debug_assert!(sums.len() >= C * V * LANES);
+                debug_assert!(sums.len() >= (C - 1) * row_stride + V * LANES);
                 let mut acc = [[$zero(); V]; C];
                 for (tap, &offset) in offsets.iter().enumerate() {
                     debug_assert!(offset + LANES * V <= padded.len());
@@ -431,7 +461,7 @@ macro_rules! register_block {
                 for (o, acc) in acc.into_iter().enumerate() {
                     for (k, a) in acc.into_iter().enumerate() {
                         // SAFETY: in bounds by the contract.
-                        unsafe { $store(sums.as_mut_ptr().add((o * V + k) * LANES), a) };
+                        unsafe { $store(sums.as_mut_ptr().add(o * row_stride + k * LANES), a) };
                     }
                 }
             }

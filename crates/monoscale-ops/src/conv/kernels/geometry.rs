@@ -157,7 +157,7 @@ impl ConvGeometry {
 }
 
 /// Greatest common divisor (`gcd(a, 0) = a`).
-fn gcd(a: usize, b: usize) -> usize {
+pub(super) fn gcd(a: usize, b: usize) -> usize {
     if b == 0 { a } else { gcd(b, a % b) }
 }
 

@@ -130,6 +130,11 @@ fn geometries() -> Vec<ConvGeometry> {
         reflect(g(2, 4, 8, [9, 70], [5, 5], [2, 1], [2, 2])),
         g(1, 2, 16, [6, 35], [5, 5], [1, 1], [2, 2]),
         g(2, 5, 12, [9, 70], [3, 3], [2, 2], [1, 1]),
+        // Whole channel blocks of 8 (AVX-512) and 4 (AVX2), a batch of 2, stride 2 with a
+        // mirrored border.
+        g(2, 3, 32, [11, 45], [7, 7], [2, 2], [3, 3]), // the ResNet stem's shape
+        reflect(g(1, 5, 64, [9, 30], [5, 5], [2, 2], [2, 2])),
+        g(1, 4, 8, [7, 20], [5, 5], [2, 2], [2, 2]),
     ]
 }
 
@@ -157,7 +162,7 @@ fn the_test_geometries_reach_every_kernel() {
         };
         assert_eq!(
             direct(true),
-            4,
+            7,
             "forward through the direct kernel's wide blocks"
         );
         assert!(
