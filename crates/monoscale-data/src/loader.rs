@@ -294,6 +294,10 @@ pub struct LoaderConfig {
     pub skip_bad_frames: bool,
     /// Also load each target's stereo partner image (stereo supervision).
     pub stereo: bool,
+    /// Sources up to this many frames from the target: an epoch holds every sample of every
+    /// stride from 1 to this ([`Sequence::samples_with_stride`]); 1 is consecutive frames
+    /// only.
+    pub max_frame_stride: usize,
 }
 
 impl Default for LoaderConfig {
@@ -309,6 +313,7 @@ impl Default for LoaderConfig {
             flow: FarnebackParams::default(),
             skip_bad_frames: false,
             stereo: false,
+            max_frame_stride: 1,
         }
     }
 }
@@ -334,19 +339,31 @@ pub struct Loader {
 impl Loader {
     /// A loader over every sample of `sequences`.
     pub fn new(sequences: Vec<Sequence>, config: LoaderConfig) -> Result<Self, DataError> {
-        if config.batch_size == 0 || config.workers == 0 || config.prefetch_batches == 0 {
+        if config.batch_size == 0
+            || config.workers == 0
+            || config.prefetch_batches == 0
+            || config.max_frame_stride == 0
+        {
             return Err(DataError::Invalid {
                 what: "loader config",
                 message: format!(
-                    "batch_size, workers and prefetch_batches must be positive, got {}, {}, {}",
-                    config.batch_size, config.workers, config.prefetch_batches
+                    "batch_size, workers, prefetch_batches and max_frame_stride must be \
+                     positive, got {}, {}, {}, {}",
+                    config.batch_size,
+                    config.workers,
+                    config.prefetch_batches,
+                    config.max_frame_stride
                 ),
             });
         }
-        let items: Vec<(usize, SampleIndex)> = sequences
-            .iter()
-            .enumerate()
-            .flat_map(|(i, s)| s.samples().into_iter().map(move |x| (i, x)))
+        let items: Vec<(usize, SampleIndex)> = (1..=config.max_frame_stride)
+            .flat_map(|stride| {
+                sequences.iter().enumerate().flat_map(move |(i, s)| {
+                    s.samples_with_stride(stride)
+                        .into_iter()
+                        .map(move |x| (i, x))
+                })
+            })
             .collect();
         Ok(Self {
             sequences: sequences.into(),
@@ -386,12 +403,19 @@ impl Loader {
     pub fn load(&self, epoch: u64, item: usize) -> Result<Sample, DataError> {
         let (seq_pos, index) = self.items[item];
         let seq = &self.sequences[seq_pos];
-        let draw = self.config.augment.draw(mix(&[
+        // The stride joins the seed only beyond 1, so consecutive-frame samples draw what
+        // they drew before strides existed (recorded runs replay).
+        let stride = (index.target - index.previous) as u64;
+        let mut parts = vec![
             self.config.seed,
             epoch,
             seq_pos as u64,
             seq.frames[index.target].index as u64,
-        ]));
+        ];
+        if stride > 1 {
+            parts.push(stride);
+        }
+        let draw = self.config.augment.draw(mix(&parts));
         load_sample(
             seq,
             seq_pos,

@@ -283,22 +283,33 @@ impl Sequence {
         })
     }
 
-    /// Every 3-frame sample (stride 1, target in the middle) whose frames share a segment and
-    /// whose target is allowed by [`Sequence::targets`].
+    /// Every 3-frame sample of consecutive frames (target in the middle) whose frames share a
+    /// segment and whose target is allowed by [`Sequence::targets`].
     pub fn samples(&self) -> Vec<SampleIndex> {
-        self.frames
-            .windows(SAMPLE_FRAMES)
-            .enumerate()
-            .filter(|(_, w)| w[0].segment == w[2].segment)
-            .filter(|(_, w)| {
+        self.samples_with_stride(1)
+    }
+
+    /// Every sample whose sources lie `stride` frames before and after the target (1:
+    /// consecutive frames), all three in one segment, the target allowed by
+    /// [`Sequence::targets`]. A longer stride gives the photometric loss more parallax on far
+    /// points, which move less than a pixel between consecutive frames at low resolution.
+    /// A stride of 0 gives no samples.
+    pub fn samples_with_stride(&self, stride: usize) -> Vec<SampleIndex> {
+        let span = 2 * stride;
+        if stride == 0 || self.frames.len() <= span {
+            return Vec::new();
+        }
+        (0..self.frames.len() - span)
+            .filter(|&i| self.frames[i].segment == self.frames[i + span].segment)
+            .filter(|&i| {
                 self.targets
                     .as_ref()
-                    .is_none_or(|t| t.contains(&w[1].index))
+                    .is_none_or(|t| t.contains(&self.frames[i + stride].index))
             })
-            .map(|(i, _)| SampleIndex {
+            .map(|i| SampleIndex {
                 previous: i,
-                target: i + 1,
-                next: i + 2,
+                target: i + stride,
+                next: i + span,
             })
             .collect()
     }

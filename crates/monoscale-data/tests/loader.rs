@@ -85,6 +85,62 @@ fn batches_have_the_documented_layout() {
 }
 
 #[test]
+fn a_longer_frame_stride_adds_samples_whose_sources_are_that_far_from_the_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = write_folder(dir.path(), 9);
+    let two: Vec<_> = seq
+        .samples_with_stride(2)
+        .iter()
+        .map(|s| (s.previous, s.target, s.next))
+        .collect();
+    assert_eq!(
+        two,
+        vec![(0, 2, 4), (1, 3, 5), (2, 4, 6), (3, 5, 7), (4, 6, 8)]
+    );
+    assert!(seq.samples_with_stride(0).is_empty());
+    assert!(
+        seq.samples_with_stride(5).is_empty(),
+        "9 frames span at most 8"
+    );
+    let loader = Loader::new(
+        vec![seq],
+        LoaderConfig {
+            batch_size: 1,
+            shuffle: false,
+            augment: AugmentParams::none(),
+            max_frame_stride: 2,
+            ..config(2)
+        },
+    )
+    .unwrap();
+    assert_eq!(loader.len(), 7 + 5);
+    // Each frame is the pattern moved 2 px further: the flow from the target to a source
+    // measures the stride (stride-1 samples first, then stride 2).
+    let mean_abs_u: Vec<f32> = loader
+        .epoch(0)
+        .map(|b| {
+            let b = b.unwrap();
+            let plane = (W * H) as usize;
+            b.flows[0][..plane].iter().map(|u| u.abs()).sum::<f32>() / plane as f32
+        })
+        .collect();
+    assert!(
+        mean_abs_u[..7].iter().all(|&u| (1.0..3.0).contains(&u)),
+        "{mean_abs_u:?}"
+    );
+    assert!(
+        mean_abs_u[7..].iter().all(|&u| (3.0..5.0).contains(&u)),
+        "{mean_abs_u:?}"
+    );
+    let zero = LoaderConfig {
+        max_frame_stride: 0,
+        ..config(1)
+    };
+    let err = Loader::new(vec![], zero).unwrap_err().to_string();
+    assert!(err.contains("max_frame_stride"), "{err}");
+}
+
+#[test]
 fn same_seed_same_batches_whatever_the_worker_count() {
     let dir = tempfile::tempdir().unwrap();
     let seq = write_folder(dir.path(), 9);

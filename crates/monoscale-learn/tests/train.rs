@@ -491,6 +491,19 @@ fn bad_starts_are_clear_errors_and_write_nothing() {
         "nothing written by a failed start"
     );
 
+    // A stage whose model settings differ from those its start run was trained with.
+    let mut other_range = tiny();
+    other_range.model.min_depth_m *= 0.5;
+    let mut mismatched = options(Stage::Scaled, &world, &dir.path().join("v"), other_range);
+    mismatched.init = Some(stage1.clone());
+    mismatched.plane = Some(stage2.clone());
+    let err = start_error(mismatched);
+    assert!(
+        err.contains("model.min_depth_m") && err.contains("stage1"),
+        "{err}"
+    );
+    assert!(!dir.path().join("v").exists());
+
     // A camera height that is not above the ground.
     let mut low = options(Stage::DepthPose, &world, &dir.path().join("y"), tiny());
     low.camera_height_m = Some(0.0);

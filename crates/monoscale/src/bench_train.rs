@@ -191,6 +191,7 @@ impl Batches {
                 flow: config.data.flow,
                 skip_bad_frames: config.data.skip_bad_frames,
                 stereo: false,
+                max_frame_stride: config.data.max_frame_stride,
             },
         )?;
         if loader.len() < size {

@@ -52,6 +52,49 @@ pub struct ModelConfig {
     pub rotation_scale: f64,
 }
 
+impl ModelConfig {
+    /// The first setting, other than the image size, in which `self` and `other` differ, as
+    /// `(key, self's value, other's value)`: weights trained under one of these settings mean
+    /// something else under another (a depth range, an output scale, a width), so a stage
+    /// that starts from another run's weights must share them. The image size may differ
+    /// (the nets are fully convolutional).
+    pub fn first_difference(&self, other: &ModelConfig) -> Option<(&'static str, String, String)> {
+        let numbers = [
+            (
+                "model.encoder_width_multiplier",
+                self.encoder_width_multiplier,
+                other.encoder_width_multiplier,
+            ),
+            (
+                "model.egomotion_width_multiplier",
+                self.egomotion_width_multiplier,
+                other.egomotion_width_multiplier,
+            ),
+            (
+                "model.group_count",
+                self.group_count as f64,
+                other.group_count as f64,
+            ),
+            ("model.min_depth_m", self.min_depth_m, other.min_depth_m),
+            ("model.max_depth_m", self.max_depth_m, other.max_depth_m),
+            (
+                "model.translation_scale",
+                self.translation_scale,
+                other.translation_scale,
+            ),
+            (
+                "model.rotation_scale",
+                self.rotation_scale,
+                other.rotation_scale,
+            ),
+        ];
+        numbers
+            .into_iter()
+            .find(|(_, a, b)| a != b)
+            .map(|(key, a, b)| (key, a.to_string(), b.to_string()))
+    }
+}
+
 /// How batches are made.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -68,10 +111,21 @@ pub struct DataConfig {
     pub shuffle: bool,
     /// Drop samples whose frames cannot be read (with a warning) instead of stopping.
     pub skip_bad_frames: bool,
+    /// Stages 1 and 3 train on sources up to this many frames from the target: every
+    /// stride from 1 to it makes its own samples (more parallax for far points; 1, the
+    /// reference's, is consecutive frames only). Validation and the plane stage use
+    /// consecutive frames. Absent in configs older than the key: 1.
+    #[serde(default = "consecutive_frames")]
+    pub max_frame_stride: usize,
     /// Colour jitter and flip.
     pub augment: AugmentParams,
     /// Farnebäck optical flow for the egomotion input.
     pub flow: FarnebackParams,
+}
+
+/// The default of [`DataConfig::max_frame_stride`]: consecutive frames only.
+fn consecutive_frames() -> usize {
+    1
 }
 
 /// Adam and the learning-rate schedule.
@@ -195,6 +249,7 @@ impl TrainConfig {
             ("data.plane_batch_size", self.data.plane_batch_size),
             ("data.workers", self.data.workers),
             ("data.prefetch_batches", self.data.prefetch_batches),
+            ("data.max_frame_stride", self.data.max_frame_stride),
             ("optim.halve_every_epochs", self.optim.halve_every_epochs),
             (
                 "optim.plane_halve_every_epochs",

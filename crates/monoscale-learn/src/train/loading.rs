@@ -35,9 +35,13 @@ pub(super) fn loaders(
         });
     }
     check_scale_data(&opened, scale)?;
-    let (batch_size, flow_mode) = match stage {
-        Stage::Plane => (config.data.plane_batch_size, FlowMode::None),
-        _ => (config.data.batch_size, FlowMode::ForwardAndInverse),
+    let (batch_size, flow_mode, max_frame_stride) = match stage {
+        Stage::Plane => (config.data.plane_batch_size, FlowMode::None, 1),
+        _ => (
+            config.data.batch_size,
+            FlowMode::ForwardAndInverse,
+            config.data.max_frame_stride,
+        ),
     };
     let base = LoaderConfig {
         batch_size,
@@ -50,6 +54,7 @@ pub(super) fn loaders(
         flow: config.data.flow,
         skip_bad_frames: config.data.skip_bad_frames,
         stereo: scale.stereo,
+        max_frame_stride,
     };
     let train = Loader::new(opened.train, base)?;
     let validation = if opened.validation.is_empty() {
@@ -58,6 +63,7 @@ pub(super) fn loaders(
         let plain = LoaderConfig {
             shuffle: false,
             augment: monoscale_data::augment::AugmentParams::none(),
+            max_frame_stride: 1,
             ..base
         };
         Some(Loader::new(opened.validation, plain)?)

@@ -741,7 +741,8 @@ fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainEr
             expected: "the run this stage starts from",
         })?;
         let run = RunDir::new(path);
-        let (info, _) = run.open()?;
+        let (info, init_config) = run.open()?;
+        same_model(path, &init_config, config)?;
         Ok((info, run.weights_dir()?))
     };
     let need_depth_run = |info: &RunInfo, path: &Path| {
@@ -794,7 +795,8 @@ fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainEr
             let plane_dir = match &options.plane {
                 Some(path) => {
                     let run = RunDir::new(path);
-                    let (plane_info, _) = run.open()?;
+                    let (plane_info, plane_config) = run.open()?;
+                    same_model(path, &plane_config, config)?;
                     if plane_info.stage == Stage::DepthPose {
                         return Err(TrainError::BadRun {
                             path: path.clone(),
@@ -829,6 +831,23 @@ fn initial_nets(options: &TrainOptions, device: &Device) -> Result<Nets, TrainEr
                 plane,
             })
         }
+    }
+}
+
+/// Checks that the run at `path`, whose config is `start`, trained its nets under the same
+/// model settings as this run's `config` (`ModelConfig::first_difference`): loading its
+/// weights under another depth range or output scale would give silently wrong depth.
+fn same_model(path: &Path, start: &TrainConfig, config: &TrainConfig) -> Result<(), TrainError> {
+    match start.model.first_difference(&config.model) {
+        None => Ok(()),
+        Some((key, theirs, ours)) => Err(TrainError::BadRun {
+            path: path.to_path_buf(),
+            message: format!(
+                "was trained with {key} = {theirs}, this run's config has {ours}: a stage \
+                 that starts from a run needs its model settings (give the same preset or \
+                 config)"
+            ),
+        }),
     }
 }
 
