@@ -150,7 +150,13 @@ fn replay_config(run: &Path, out: &Path, epochs_key: &str, iterations: usize) ->
 
 #[test]
 fn committed_models_replay_their_recorded_first_iterations() {
-    const ITERATIONS: usize = 3;
+    // Two: the first step checks the seed's weights, the data and every loss term; the
+    // second the first update. Kernels of another instruction set round differently, and
+    // Adam's early steps (each gradient element divided by its own magnitude) grow that
+    // tenfold a step in stage 1: replaying the AVX-512 recording on an AVX2 CPU differed by
+    // 7e-5, 3e-4 and 4e-3 relative in iterations 1 to 3 (docs/training.md, "The demo's
+    // models").
+    const ITERATIONS: usize = 2;
     let dir = tempfile::tempdir().unwrap();
     // The world the committed runs were trained on (docs/training.md, "The demo's models").
     let world = demo_size_world(dir.path(), 6, 300);
