@@ -84,41 +84,25 @@ def main():
     per_frame = {kind: [] for kind in kinds}
     per_bin = {(kind, b): [] for kind in kinds for b in range(len(BINS_M) - 1)}
     for path in predictions[:: max(args.step, 1)]:
-        exact_path = args.world / "depth" / args.sequence / f"{path.stem}.png"
-        ground_path = args.world / "ground" / args.sequence / f"{path.stem}.png"
-        try:
-            exact = np.asarray(Image.open(exact_path), dtype=np.float64) / png_scale
-            ground = np.asarray(Image.open(ground_path)) > 0
-        except OSError as e:
-            sys.exit(f"frame {path.stem}: {e}")
-        predicted = np.load(path).astype(np.float64)
-        if predicted.shape != exact.shape:
-            sys.exit(f"{path}: {predicted.shape} against the world's {exact.shape}")
-        valid = (exact > 1e-3) & (exact < BINS_M[-1]) & (predicted > 1e-6)
-        ratio = np.where(valid, exact / np.maximum(predicted, 1e-6), np.nan)
-        for kind, mask in (("road", ground & valid), ("off-road", ~ground & valid)):
-            if mask.sum() >= MIN_PIXELS:
-                per_frame[kind].append(np.median(ratio[mask]))
-            for b in range(len(BINS_M) - 1):
-                in_bin = mask & (exact >= BINS_M[b]) & (exact < BINS_M[b + 1])
-                if in_bin.sum() >= MIN_PIXELS:
-                    per_bin[(kind, b)].append(np.median(ratio[in_bin]))
+        exact, ground, ratio, valid = read_frame(args, path.stem, png_scale)
         frame = int(path.stem)
-        if poses is not None and frame + 1 < len(poses):
-            motion = image_motion_px(exact, poses[frame], poses[frame + 1], k)
-            for kind, mask in (("road", ground & valid), ("off-road", ~ground & valid)):
-                for b in range(len(MOTION_BINS_PX) - 1):
-                    in_bin = (mask & (motion >= MOTION_BINS_PX[b])
-                              & (motion < MOTION_BINS_PX[b + 1]))
-                    if in_bin.sum() >= MIN_PIXELS:
-                        per_motion[(kind, b)].append(np.median(ratio[in_bin]))
-                resolved = (mask & (motion >= RESOLVED_MOTION_PX[0])
-                            & (motion < RESOLVED_MOTION_PX[1]))
-                for b in range(ROW_BANDS if args.by_row else 0):
-                    rows = np.zeros_like(resolved)
-                    rows[b * exact.shape[0] // ROW_BANDS:(b + 1) * exact.shape[0] // ROW_BANDS] = True
-                    if (resolved & rows).sum() >= MIN_PIXELS:
-                        per_row[(kind, b)].append(np.median(ratio[resolved & rows]))
+        motion = (image_motion_px(exact, poses[frame], poses[frame + 1], k)
+                  if poses is not None and frame + 1 < len(poses) else None)
+        for kind, mask in (("road", ground & valid), ("off-road", ~ground & valid)):
+            add_median(per_frame[kind], ratio, mask)
+            for b in range(len(BINS_M) - 1):
+                add_median(per_bin[(kind, b)], ratio,
+                           mask & (exact >= BINS_M[b]) & (exact < BINS_M[b + 1]))
+            if motion is None:
+                continue
+            for b in range(len(MOTION_BINS_PX) - 1):
+                add_median(per_motion[(kind, b)], ratio,
+                           mask & (motion >= MOTION_BINS_PX[b]) & (motion < MOTION_BINS_PX[b + 1]))
+            resolved = mask & (motion >= RESOLVED_MOTION_PX[0]) & (motion < RESOLVED_MOTION_PX[1])
+            for b in range(ROW_BANDS if args.by_row else 0):
+                rows = np.zeros_like(resolved)
+                rows[b * exact.shape[0] // ROW_BANDS:(b + 1) * exact.shape[0] // ROW_BANDS] = True
+                add_median(per_row[(kind, b)], ratio, resolved & rows)
 
     def cell(values):
         return f"{np.median(values):.3f} ({len(values)})" if values else "—"
@@ -150,6 +134,29 @@ def main():
                   f"{cell(per_row[('road', b)])} | {cell(per_row[('off-road', b)])} |")
 
 
+def read_frame(args, frame, png_scale):
+    """Frame FRAME's exact depth (metres), road mask, exact / predicted ratio (NaN where not
+    scored) and the mask of scored pixels (exact depth under the last bin's edge)."""
+    try:
+        exact = np.asarray(Image.open(args.world / "depth" / args.sequence / f"{frame}.png"),
+                           dtype=np.float64) / png_scale
+        ground = np.asarray(Image.open(args.world / "ground" / args.sequence / f"{frame}.png")) > 0
+        predicted = np.load(args.infer / "npy" / f"{frame}.npy").astype(np.float64)
+    except OSError as e:
+        sys.exit(f"frame {frame}: {e}")
+    if predicted.shape != exact.shape:
+        sys.exit(f"frame {frame}: predicted {predicted.shape} against the world's {exact.shape}")
+    valid = (exact > 1e-3) & (exact < BINS_M[-1]) & (predicted > 1e-6)
+    ratio = np.where(valid, exact / np.maximum(predicted, 1e-6), np.nan)
+    return exact, ground, ratio, valid
+
+
+def add_median(values, ratio, selection):
+    """Appends the median of `ratio` over `selection` to `values` when it has enough pixels."""
+    if selection.sum() >= MIN_PIXELS:
+        values.append(np.median(ratio[selection]))
+
+
 def draw_ratio_picture(args, png_scale):
     """Writes frame args.picture[0]'s image above its exact / predicted map over the road's
     median (red: predicted too near, green: too far, both saturating at 1.5x), 3x enlarged."""
@@ -157,16 +164,11 @@ def draw_ratio_picture(args, png_scale):
     try:
         image = np.asarray(Image.open(args.world / "sequences" / args.sequence / "image_2"
                                       / f"{frame}.png").convert("RGB"))
-        exact = np.asarray(Image.open(args.world / "depth" / args.sequence / f"{frame}.png"),
-                           dtype=np.float64) / png_scale
-        ground = np.asarray(Image.open(args.world / "ground" / args.sequence / f"{frame}.png")) > 0
-        predicted = np.load(args.infer / "npy" / f"{frame}.npy").astype(np.float64)
     except OSError as e:
         sys.exit(f"--picture {frame}: {e}")
-    valid = (exact > 1e-3) & (exact < BINS_M[-1]) & (predicted > 1e-6)
+    _, ground, ratio, valid = read_frame(args, frame, png_scale)
     if (ground & valid).sum() < MIN_PIXELS:
         sys.exit(f"--picture {frame}: fewer than {MIN_PIXELS} road pixels to scale by")
-    ratio = np.where(valid, exact / np.maximum(predicted, 1e-6), np.nan)
     relative = np.where(valid, ratio / np.median(ratio[ground & valid]), 1.0)
     log_r = np.clip(np.log(relative) / np.log(1.5), -1.0, 1.0)
     colours = np.stack([np.clip(log_r, 0, 1), np.clip(-log_r, 0, 1), np.zeros_like(log_r)], -1)

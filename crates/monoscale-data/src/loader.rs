@@ -406,16 +406,17 @@ impl Loader {
         // The stride joins the seed only beyond 1, so consecutive-frame samples draw what
         // they drew before strides existed (recorded runs replay).
         let stride = (index.target - index.previous) as u64;
-        let mut parts = vec![
+        let parts = [
             self.config.seed,
             epoch,
             seq_pos as u64,
             seq.frames[index.target].index as u64,
+            stride,
         ];
-        if stride > 1 {
-            parts.push(stride);
-        }
-        let draw = self.config.augment.draw(mix(&parts));
+        let draw = self
+            .config
+            .augment
+            .draw(mix(if stride > 1 { &parts } else { &parts[..4] }));
         load_sample(
             seq,
             seq_pos,
