@@ -219,6 +219,36 @@ fn depth_weighted_reconstruction_changes_only_the_reconstruction_terms() {
     }
 }
 
+/// `loss.photometric_scales` reaches the objective: on the same first batch from the same
+/// start, three scales add the coarse reconstruction term and leave every other term as it
+/// was (the logged reconstruction stays the full-resolution one).
+#[test]
+fn coarser_scales_add_their_term_and_change_no_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = tiny_world(dir.path(), 8);
+    let first_terms = |scales: usize| {
+        let mut config = tiny();
+        config.loss.photometric_scales = scales;
+        let out = dir.path().join(format!("scales-{scales}"));
+        let mut trainer =
+            Trainer::start(options(Stage::DepthPose, &world, &out, config), &device()).unwrap();
+        let batch = trainer.first_batch().unwrap();
+        trainer.step(&batch, 0).unwrap().terms
+    };
+    let (one, three) = (first_terms(1), first_terms(3));
+    assert!(!one.contains_key("coarse_reconstruction"), "{one:?}");
+    let coarse = three["coarse_reconstruction"];
+    assert!(coarse.is_finite() && coarse > 0.0, "{coarse}");
+    assert_eq!(three.len(), one.len() + 1, "{three:?}");
+    for (name, value) in &one {
+        let other = three[name];
+        assert!(
+            (value - other).abs() <= 1e-6 * value.abs().max(1.0),
+            "{name}: {value} {other}"
+        );
+    }
+}
+
 #[test]
 fn black_and_identical_frames_keep_the_weights_finite() {
     let dir = tempfile::tempdir().unwrap();

@@ -23,6 +23,14 @@ pub struct LossConfig {
     /// Weight of the forward reconstruction term (target rebuilt from the sources).
     #[config(default = 1.0)]
     pub reconstruction: f32,
+    /// Image scales the forward reconstruction is scored at: 1 (full resolution only, the
+    /// reference's choice) or `n > 1` for full, 1/2, …, 1/2^(n-1) as well, averaged over the
+    /// scales as monodepth2 does ([`super::coarse_reconstruction`]): the full-resolution term
+    /// then weighs `reconstruction / n` and the coarse scales' mean `reconstruction (n-1) / n`.
+    /// The logged and validated `reconstruction` stays the full-resolution term, so runs with
+    /// any number of scales compare (docs/training.md, "Coarser image scales: an experiment").
+    #[config(default = 1)]
+    pub photometric_scales: usize,
     /// Weight of the inverse reconstruction term (sources rebuilt with the inverse poses).
     #[config(default = 0.3)]
     pub inverse_reconstruction: f32,
@@ -100,12 +108,20 @@ impl LossConfig {
         }
     }
 
+    /// [`LossConfig::photometric_scales`] as a divisor (at least 1).
+    fn scale_count(&self) -> f32 {
+        self.photometric_scales.max(1) as f32
+    }
+
     /// The weight of `term` as configured, without the scale terms' start epoch and the
     /// translation-scaling growth: one weighting for every epoch, so that validation losses
     /// of different epochs compare.
     pub fn base_weight(&self, term: LossTerm) -> f32 {
         match term {
-            LossTerm::Reconstruction => self.reconstruction,
+            LossTerm::Reconstruction => self.reconstruction / self.scale_count(),
+            LossTerm::CoarseReconstruction => {
+                self.reconstruction * (self.scale_count() - 1.0) / self.scale_count()
+            }
             LossTerm::InverseReconstruction => self.inverse_reconstruction,
             LossTerm::Smoothness => self.smoothness,
             LossTerm::DepthConsistency => self.depth_consistency,
@@ -143,6 +159,18 @@ mod tests {
         assert_eq!(c.base_weight(LossTerm::TranslationScaling), 0.6);
         assert_eq!(c.base_weight(LossTerm::DepthScaling), 0.02);
         assert_eq!(c.base_weight(LossTerm::PoseConsistency), 5.0);
+    }
+
+    #[test]
+    fn coarse_scales_share_the_reconstruction_weight() {
+        let one = LossConfig::new();
+        assert_eq!(one.weight(LossTerm::Reconstruction, 0), 1.0);
+        assert_eq!(one.weight(LossTerm::CoarseReconstruction, 0), 0.0);
+        let four = LossConfig::new()
+            .with_reconstruction(2.0)
+            .with_photometric_scales(4);
+        assert_eq!(four.weight(LossTerm::Reconstruction, 3), 0.5);
+        assert_eq!(four.weight(LossTerm::CoarseReconstruction, 3), 1.5);
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! fit subsamples where the reference interpolates; plane consistency is relative to the
 //! height where the reference's is absolute.
 
+mod coarse;
 mod config;
 mod consistency;
 mod photometric;
@@ -19,11 +20,12 @@ mod smoothness;
 mod supervision;
 mod terms;
 
+pub use coarse::{coarse_reconstruction, halve_intrinsics};
 pub use config::LossConfig;
 pub use consistency::{consistency_weight, depth_consistency, depth_difference, pose_consistency};
 pub use photometric::{
-    INVALID_ERROR, auto_mask, min_over_sources, photometric_error, reconstruction_loss,
-    ssim_dissimilarity,
+    INVALID_ERROR, auto_mask, auto_masked_reconstruction, min_over_sources, photometric_error,
+    reconstruction_loss, ssim_dissimilarity,
 };
 pub use plane::{plane_consistency, plane_region_prior, plane_regulariser};
 pub use scaling::{camera_height_loss, depth_scaling_loss, translation_scaling_loss};

@@ -87,6 +87,31 @@ pub fn auto_mask(min_reprojection: Tensor<4>, min_identity: Tensor<4>) -> Tensor
         .float()
 }
 
+/// The auto-masked forward reconstruction loss from each source's reprojection error: the
+/// per-pixel minimum over sources ([`min_over_sources`]), kept where it beats the best
+/// unwarped source ([`auto_mask`], the identity errors computed here) and where some source
+/// is valid, averaged ([`reconstruction_loss`]).
+///
+/// # Shapes
+/// `errors`, `valid` one `[B, 1, H, W]` per source (at least one); `target` and each of
+/// `sources` `[B, C, H, W]`; returns `[1]`.
+pub fn auto_masked_reconstruction(
+    errors: Vec<Tensor<4>>,
+    valid: Vec<Tensor<4>>,
+    target: &Tensor<4>,
+    sources: &[Tensor<4>],
+    ssim_weight: f32,
+) -> Tensor<1> {
+    let identity: Vec<Tensor<4>> = sources
+        .iter()
+        .map(|source| photometric_error(target.clone(), source.clone(), ssim_weight))
+        .collect();
+    let (min_error, any_valid) = min_over_sources(errors, valid);
+    let min_identity = Tensor::cat(identity, 1).min_dim(1);
+    let mask = auto_mask(min_error.clone(), min_identity) * any_valid;
+    reconstruction_loss(min_error, mask)
+}
+
 /// Reconstruction loss: the mean of the per-pixel minimum reprojection error over the pixels
 /// kept by `mask` (auto-mask times validity); 0 when no pixel is kept.
 ///

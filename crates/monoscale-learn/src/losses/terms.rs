@@ -9,6 +9,8 @@ use super::LossConfig;
 pub enum LossTerm {
     /// Per-pixel minimum reconstruction error, auto-masked ([`super::reconstruction_loss`]).
     Reconstruction,
+    /// The same at coarser image scales, their mean ([`super::coarse_reconstruction`]).
+    CoarseReconstruction,
     /// The same with the inverse poses (sources rebuilt from the target).
     InverseReconstruction,
     /// [`super::edge_aware_smoothness`].
@@ -38,6 +40,7 @@ impl LossTerm {
     pub fn name(self) -> &'static str {
         match self {
             Self::Reconstruction => "reconstruction",
+            Self::CoarseReconstruction => "coarse_reconstruction",
             Self::InverseReconstruction => "inverse_reconstruction",
             Self::Smoothness => "smoothness",
             Self::DepthConsistency => "depth_consistency",

@@ -27,6 +27,11 @@ pub const PRESETS: [(&str, &str); 5] = [
     ("tiny", include_str!("../../presets/tiny.toml")),
 ];
 
+/// The most image scales `loss.photometric_scales` may ask for: full resolution down to 1/8,
+/// as monodepth2 (an image side is a multiple of 32, so every scale's is a whole number of
+/// pixels, at least 8).
+const MAX_PHOTOMETRIC_SCALES: usize = 4;
+
 /// Network sizes and output ranges, shared by the three nets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -244,6 +249,13 @@ impl TrainConfig {
                 ));
             }
         }
+        let scales = self.loss.photometric_scales;
+        if !(1..=MAX_PHOTOMETRIC_SCALES).contains(&scales) {
+            return Err(format!(
+                "loss.photometric_scales = {scales}: expected 1 to {MAX_PHOTOMETRIC_SCALES} \
+                 (full resolution down to 1/8)"
+            ));
+        }
         let positive = [
             ("data.batch_size", self.data.batch_size),
             ("data.plane_batch_size", self.data.plane_batch_size),
@@ -374,6 +386,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("model.height = 65"), "{err}");
+        for scales in [0, 5] {
+            let bad_scales = good.replace(
+                "photometric_scales = 1",
+                &format!("photometric_scales = {scales}"),
+            );
+            let err = TrainConfig::from_toml(&bad_scales, Path::new("run.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("loss.photometric_scales = {scales}")),
+                "{err}"
+            );
+        }
         let err = TrainConfig::preset("kity").unwrap_err().to_string();
         assert!(err.contains("kity") && err.contains("kitti"), "{err}");
     }

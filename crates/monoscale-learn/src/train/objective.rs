@@ -13,10 +13,11 @@ use serde::{Deserialize, Serialize};
 use super::{TrainBatch, TrainError};
 use crate::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
 use crate::losses::{
-    LossConfig, LossTerm, LossTerms, auto_mask, camera_height_loss, consistency_weight,
-    depth_difference, depth_scaling_loss, edge_aware_smoothness, masked_mean, min_over_sources,
-    photometric_error, plane_consistency, plane_region_prior, plane_regulariser, pose_consistency,
-    pose_supervision, reconstruction_loss, stereo_consistency, translation_scaling_loss,
+    LossConfig, LossTerm, LossTerms, auto_mask, auto_masked_reconstruction, camera_height_loss,
+    coarse_reconstruction, consistency_weight, depth_difference, depth_scaling_loss,
+    edge_aware_smoothness, masked_mean, photometric_error, plane_consistency, plane_region_prior,
+    plane_regulariser, pose_consistency, pose_supervision, stereo_consistency,
+    translation_scaling_loss,
 };
 use crate::nets::{DepthNet, EgomotionNet, PlaneNet};
 use crate::scale::{GroundPlane, fit_ground_plane};
@@ -259,14 +260,9 @@ pub fn depth_pose_objective_timed(
             depth_weighted(error, || differences[i].clone(), loss)
         })
         .collect();
-    let identity: Vec<Tensor<4>> = (0..2)
-        .map(|i| photometric_error(batch.targets.clone(), batch.sources[i].clone(), ssim))
-        .collect();
     let valid: Vec<Tensor<4>> = reprojections.iter().map(|r| r.valid.clone()).collect();
-    let (min_error, any_valid) = min_over_sources(errors, valid);
-    let min_identity = Tensor::cat(identity, 1).min_dim(1);
-    let mask = auto_mask(min_error.clone(), min_identity) * any_valid;
-    let reconstruction = reconstruction_loss(min_error, mask);
+    let reconstruction =
+        auto_masked_reconstruction(errors, valid, &batch.targets, &batch.sources, ssim);
 
     // Inverse reconstruction: the target warped into each source with the inverse pose.
     let inverse_reconstruction = mean_of((0..2).map(|i| {
@@ -307,13 +303,27 @@ pub fn depth_pose_objective_timed(
     let pose_consistency_term =
         mean_of((0..2).map(|i| pose_consistency(forward[i].clone(), inverse[i].clone())));
 
-    let mut terms = vec![
-        (LossTerm::Reconstruction, reconstruction),
+    let mut terms = vec![(LossTerm::Reconstruction, reconstruction)];
+    if loss.photometric_scales > 1 {
+        // The same reconstruction at 1/2 .. 1/2^(n-1) of the resolution, for a larger reach.
+        let coarse = coarse_reconstruction(
+            out.disparity.clone().narrow(0, 0, b),
+            batch.targets.clone(),
+            &batch.sources,
+            &forward,
+            k.clone(),
+            inv_k.clone(),
+            ssim,
+            loss.photometric_scales - 1,
+        );
+        terms.push((LossTerm::CoarseReconstruction, coarse));
+    }
+    terms.extend([
         (LossTerm::InverseReconstruction, inverse_reconstruction),
         (LossTerm::Smoothness, smoothness),
         (LossTerm::DepthConsistency, depth_consistency_term),
         (LossTerm::PoseConsistency, pose_consistency_term),
-    ];
+    ]);
     if timing {
         let base: Vec<Tensor<1>> = terms.iter().map(|(_, t)| t.clone()).collect();
         phase_done(StepPhase::WarpLosses, &base);
