@@ -111,47 +111,31 @@ pub fn halve_intrinsics(k: Tensor<3>, inv_k: Tensor<3>) -> (Tensor<3>, Tensor<3>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::intrinsics_tensors;
     use burn::tensor::Device;
+    use monoscale_geom::Intrinsics;
 
+    /// The tensor rule agrees with the geometry crate's resize of the same intrinsics (the
+    /// project's one statement of the pixel-centre rule), and the halved pair stays inverse.
     #[test]
-    fn halved_intrinsics_follow_the_pixel_centre_convention_and_stay_inverse() {
+    fn halved_intrinsics_match_the_geometry_resize_and_stay_inverse() {
         let device = Device::flex();
-        let (fx, fy, cx, cy) = (185.6f32, 184.32f32, 160.0f32, 48.0f32);
-        let k = Tensor::<3>::from_data(
-            TensorData::new(vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0], [1, 3, 3]),
-            &device,
-        );
-        let inv_k = Tensor::<3>::from_data(
-            TensorData::new(
-                vec![
-                    1.0 / fx,
-                    0.0,
-                    -cx / fx,
-                    0.0,
-                    1.0 / fy,
-                    -cy / fy,
-                    0.0,
-                    0.0,
-                    1.0,
-                ],
-                [1, 3, 3],
-            ),
-            &device,
-        );
+        let full = Intrinsics::new(185.6, 184.32, 160.0, 48.0).unwrap();
+        let half = full.resized((320, 96), (160, 48)).unwrap();
+        let (k, inv_k) = intrinsics_tensors(&[full], &device);
+        let (want_k, want_inv_k) = intrinsics_tensors(&[half], &device);
         let (k2, inv_k2) = halve_intrinsics(k, inv_k);
-        let m: Vec<f32> = k2.clone().into_data().try_into_vec().unwrap();
-        let expected = [
-            fx / 2.0,
-            0.0,
-            (cx + 0.5) / 2.0 - 0.5,
-            0.0,
-            fy / 2.0,
-            (cy + 0.5) / 2.0 - 0.5,
-        ];
-        for (got, want) in m.iter().zip(expected) {
-            assert!((got - want).abs() < 1e-4, "{m:?}");
+        let values = |t: Tensor<3>| -> Vec<f32> { t.into_data().try_into_vec().unwrap() };
+        for (got, want) in [(k2.clone(), want_k), (inv_k2.clone(), want_inv_k)] {
+            let (got, want) = (values(got), values(want));
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    (g - w).abs() < 1e-4 * w.abs().max(1.0),
+                    "{got:?} vs {want:?}"
+                );
+            }
         }
-        let identity: Vec<f32> = k2.matmul(inv_k2).into_data().try_into_vec().unwrap();
+        let identity = values(k2.matmul(inv_k2));
         for (i, v) in identity.iter().enumerate() {
             let want = if i % 4 == 0 { 1.0 } else { 0.0 };
             assert!((v - want).abs() < 1e-5, "{identity:?}");
