@@ -185,6 +185,21 @@ fn a_non_finite_batch_is_skipped_and_changes_no_weight() {
     assert_ne!(all_values(trainer.depth_net().unwrap()), before);
 }
 
+/// The logged terms of a stage-1 step on the first batch of `world` from the seeded start,
+/// with the `tiny` config changed by `edit`, the run written to `out`.
+fn first_step_terms(
+    world: &Path,
+    out: &Path,
+    edit: impl FnOnce(&mut TrainConfig),
+) -> std::collections::BTreeMap<String, f64> {
+    let mut config = tiny();
+    edit(&mut config);
+    let mut trainer =
+        Trainer::start(options(Stage::DepthPose, world, out, config), &device()).unwrap();
+    let batch = trainer.first_batch().unwrap();
+    trainer.step(&batch, 0).unwrap().terms
+}
+
 /// `loss.depth_weighted_reconstruction` reaches the objective: on the same first batch from
 /// the same start, the weighted run's reconstruction terms differ and every other term is the
 /// unweighted run's.
@@ -193,13 +208,11 @@ fn depth_weighted_reconstruction_changes_only_the_reconstruction_terms() {
     let dir = tempfile::tempdir().unwrap();
     let world = tiny_world(dir.path(), 8);
     let first_terms = |weighted: bool| {
-        let mut config = tiny();
-        config.loss.depth_weighted_reconstruction = weighted;
-        let out = dir.path().join(format!("weighted-{weighted}"));
-        let mut trainer =
-            Trainer::start(options(Stage::DepthPose, &world, &out, config), &device()).unwrap();
-        let batch = trainer.first_batch().unwrap();
-        trainer.step(&batch, 0).unwrap().terms
+        first_step_terms(
+            &world,
+            &dir.path().join(format!("weighted-{weighted}")),
+            |c| c.loss.depth_weighted_reconstruction = weighted,
+        )
     };
     let (plain, weighted) = (first_terms(false), first_terms(true));
     for (name, value) in &plain {
@@ -227,13 +240,9 @@ fn coarser_scales_add_their_term_and_change_no_other() {
     let dir = tempfile::tempdir().unwrap();
     let world = tiny_world(dir.path(), 8);
     let first_terms = |scales: usize| {
-        let mut config = tiny();
-        config.loss.photometric_scales = scales;
-        let out = dir.path().join(format!("scales-{scales}"));
-        let mut trainer =
-            Trainer::start(options(Stage::DepthPose, &world, &out, config), &device()).unwrap();
-        let batch = trainer.first_batch().unwrap();
-        trainer.step(&batch, 0).unwrap().terms
+        first_step_terms(&world, &dir.path().join(format!("scales-{scales}")), |c| {
+            c.loss.photometric_scales = scales
+        })
     };
     let (one, three) = (first_terms(1), first_terms(3));
     assert!(!one.contains_key("coarse_reconstruction"), "{one:?}");
