@@ -142,3 +142,44 @@ fn bench_nets_times_the_onnx_peers_or_says_why_not() {
     assert_eq!(report["peers_skipped"], "--peers none");
     assert!(report["infer_ratio_vs_onnxruntime"].is_null());
 }
+
+/// `bench/gpu.sh`, the script for a GPU machine with only the binary: run here on the CPU in
+/// its quick form, it writes and prints one report holding both benches' JSON for the
+/// device, and a wrong binary path is a clear error.
+#[test]
+fn gpu_script_reports_both_benches_per_device() {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/gpu.sh");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("reports");
+    let run = |bin: &str| {
+        std::process::Command::new("bash")
+            .arg(&script)
+            .args(["--bin", bin, "--device", "cpu", "--quick", "--out"])
+            .arg(&out)
+            .output()
+            .expect("bash runs")
+    };
+    let printed = json_of(run(env!("CARGO_BIN_EXE_monoscale")));
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
+    assert_eq!(printed["device"], "cpu");
+    for (bench, key) in [("nets", "infer_s"), ("train", "train_step_s")] {
+        let seconds = printed[bench]["cpu"][key].as_f64();
+        assert!(
+            seconds.is_some_and(|s| s > 0.0),
+            "{bench}.cpu.{key}: {printed}"
+        );
+    }
+    let machine = std::fs::read_to_string(out.join("machine.txt")).unwrap();
+    assert!(machine.contains("cpu cores"), "{machine}");
+
+    let missing = dir.path().join("no-such-binary");
+    let failed = run(path_str(&missing));
+    assert_eq!(failed.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert!(
+        stderr.contains("no-such-binary") && stderr.contains("not an executable"),
+        "{stderr}"
+    );
+}
