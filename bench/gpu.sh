@@ -69,20 +69,24 @@ fi
   echo "cpu cores: $(nproc 2>/dev/null || echo unknown)"
 } > "$out/machine.txt"
 
-# run NAME DEVICE ARGS...: one `monoscale bench` run whose JSON goes to $out/NAME-DEVICE.json.
+# stem NAME DEVICE: the path, without extension, of bench NAME's files for DEVICE.
+stem() { echo "$out/$1-${2//:/}"; }
+
+# run NAME DEVICE ARGS...: one `monoscale bench` run whose JSON goes to $(stem NAME DEVICE).json.
 run() {
   local name="$1" dev="$2"
   shift 2
-  local file="$out/$name-${dev//:/}.json"
+  local file
+  file="$(stem "$name" "$dev")"
   echo "bench/gpu.sh: monoscale bench $name --device $dev" >&2
   if ! "$bin" bench "$name" --json --device "$dev" --python none "$@" \
-      > "$file.tmp" 2> "$out/$name-${dev//:/}.stderr"; then
+      > "$file.json.tmp" 2> "$file.stderr"; then
     echo "bench/gpu.sh: 'monoscale bench $name --device $dev' failed:" >&2
-    cat "$out/$name-${dev//:/}.stderr" >&2
-    rm -f "$file.tmp"
+    cat "$file.stderr" >&2
+    rm -f "$file.json.tmp"
     exit 1
   fi
-  mv "$file.tmp" "$file"
+  mv "$file.json.tmp" "$file.json"
 }
 
 # The GPU, then the same machine's CPU for the ratio (once if the device is the CPU).
@@ -98,7 +102,7 @@ by_device() {
   local sep=""
   printf '{'
   for dev in "${devices[@]}"; do
-    printf '%s"%s": %s' "$sep" "$dev" "$(cat "$out/$1-${dev//:/}.json")"
+    printf '%s"%s": %s' "$sep" "$dev" "$(cat "$(stem "$1" "$dev").json")"
     sep=", "
   done
   printf '}'

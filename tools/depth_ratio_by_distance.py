@@ -35,6 +35,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from kitti_poses import read_poses
+
 BINS_M = [0.0, 5.0, 10.0, 20.0, 40.0, 80.0]
 MOTION_BINS_PX = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, np.inf]
 # Well-resolved motion for --by-row, pixels; and the number of row bands.
@@ -176,19 +178,6 @@ def draw_ratio_picture(args, png_scale):
     h, w = both.shape[:2]
     Image.fromarray(both).resize((3 * w, 3 * h), Image.NEAREST).save(out)
     print(f"wrote {out}")
-
-
-def read_poses(path):
-    """The 4x4 T_world_cam of each line of a KITTI pose file."""
-    try:
-        rows = np.loadtxt(path, ndmin=2)
-    except (OSError, ValueError) as e:
-        sys.exit(f"{path}: {e}")
-    if rows.shape[1] != 12:
-        sys.exit(f"{path}: {rows.shape[1]} numbers a line, expected 12 (KITTI's 3x4 poses)")
-    poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    poses[:, :3, :] = rows.reshape(-1, 3, 4)
-    return poses
 
 
 def image_motion_px(depth_m, t_world_cam, t_world_next, k):

@@ -12,8 +12,8 @@ left out, since an up-to-scale model's is arbitrary).
     monoscale infer --run RUN --input WORLD/sequences/05 --out OUT
     python tools/pose_error_by_axis.py --truth WORLD/poses/05.txt --predicted OUT/trajectory_kitti.txt
 
-Both files in KITTI's layout: T_world_cam per frame, 12 numbers a line (a 13th, leading frame
-index is skipped). Needs numpy.
+Both files in KITTI's layout (tools/kitti_poses.py): T_world_cam per frame, 12 numbers a line,
+or 13 with a leading frame index. Needs numpy.
 """
 
 import argparse
@@ -21,26 +21,7 @@ import sys
 
 import numpy as np
 
-
-def read_trajectory(path):
-    """The 4x4 poses of a KITTI trajectory file; exits with the line that is not one."""
-    poses = []
-    with open(path) as f:
-        for number, line in enumerate(f, start=1):
-            if not line.strip():
-                continue
-            try:
-                values = [float(v) for v in line.split()]
-            except ValueError:
-                sys.exit(f"{path}:{number}: expected numbers, found {line.strip()!r}")
-            if len(values) == 13:
-                values = values[1:]
-            if len(values) != 12:
-                sys.exit(f"{path}:{number}: expected 12 numbers (or 13 with a frame index), found {len(values)}")
-            pose = np.eye(4)
-            pose[:3, :] = np.array(values).reshape(3, 4)
-            poses.append(pose)
-    return poses
+from kitti_poses import read_poses
 
 
 def steps(poses):
@@ -49,10 +30,10 @@ def steps(poses):
     for a, b in zip(poses, poses[1:]):
         step = np.linalg.inv(a) @ b
         r = step[:3, :3]
-        # The rotation vector from the skew part: exact enough for steps of a few degrees.
+        # The rotation vector from the skew-symmetric part of the rotation matrix.
         skew = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2.0
-        angle = np.arcsin(np.clip(np.linalg.norm(skew), 0.0, 1.0))
-        norm = np.linalg.norm(skew)
+        norm = np.linalg.norm(skew)  # sin of the angle: exact below 90 degrees a step
+        angle = np.arcsin(np.clip(norm, 0.0, 1.0))
         rotations.append(skew * (angle / norm) if norm > 1e-12 else skew)
         translations.append(step[:3, 3])
     return np.degrees(np.array(rotations)), np.array(translations)
@@ -70,7 +51,7 @@ def main():
     parser.add_argument("--predicted", required=True, help="the model's trajectory (KITTI layout)")
     args = parser.parse_args()
 
-    truth, predicted = read_trajectory(args.truth), read_trajectory(args.predicted)
+    truth, predicted = read_poses(args.truth), read_poses(args.predicted)
     if len(truth) != len(predicted) or len(truth) < 3:
         sys.exit(f"{args.truth} has {len(truth)} poses and {args.predicted} {len(predicted)}: "
                  "expected the same number, at least 3")
