@@ -9,6 +9,7 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use monoscale_geom::median;
 use serde::Serialize;
 
 use crate::{DepthMap, EvalError, pair_depth_files, read_depth};
@@ -231,7 +232,7 @@ fn image_result(
     let scale_factor = match factor {
         Some(f) => f,
         None => {
-            let pred_median = median(&mut preds.clone());
+            let pred_median = median(&mut preds.clone()).unwrap_or(f64::NAN);
             if !(pred_median.is_finite() && pred_median > 0.0) {
                 return Err(EvalError::DepthFormat {
                     path: pred_path.to_path_buf(),
@@ -240,7 +241,7 @@ fn image_result(
                     ),
                 });
             }
-            median(&mut gts.clone()) / pred_median
+            median(&mut gts.clone()).unwrap_or(f64::NAN) / pred_median
         }
     };
     if !(scale_factor.is_finite() && scale_factor > 0.0) {
@@ -258,21 +259,6 @@ fn image_result(
         scale_factor,
         pixels: gts.len(),
     })
-}
-
-/// The median (mean of the two middle values for an even count); `values` is reordered.
-fn median(values: &mut [f64]) -> f64 {
-    let n = values.len();
-    let (_, upper, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
-    let upper = *upper;
-    if n % 2 == 1 {
-        return upper;
-    }
-    let lower = values[..n / 2]
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max);
-    0.5 * (lower + upper)
 }
 
 /// Scores every (ground truth, prediction) file pair and averages over images.

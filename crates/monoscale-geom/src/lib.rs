@@ -20,6 +20,7 @@ mod intrinsics;
 mod plane;
 mod rescale;
 mod se3;
+mod stats;
 mod trajectory;
 mod umeyama;
 
@@ -27,9 +28,10 @@ pub use atomic_file::{temp_path, write_atomic};
 pub use calib::{KittiCalib, parse_kitti_calib, read_kitti_calib};
 pub use error::GeomError;
 pub use intrinsics::Intrinsics;
-pub use plane::{PlaneFit, fit_plane_to_depth, fit_plane_weighted};
+pub use plane::{MASK_WEIGHT_POWER, PlaneFit, fit_plane_to_depth, fit_plane_weighted};
 pub use rescale::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 pub use se3::{Pose, mirrored_horizontally, se3_exp, se3_log};
+pub use stats::median;
 pub use trajectory::{
     Trajectory, frames_at_times, parse_kitti_poses, parse_tum_poses, read_kitti_poses,
     read_trajectory, read_tum_poses, write_kitti_poses, write_tum_poses,

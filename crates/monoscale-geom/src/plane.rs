@@ -6,6 +6,9 @@ use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
 use crate::{GeomError, Intrinsics};
 
+/// The power of the plane network's mask that weighs each point in the paper's scale
+/// recovery (`w = M³`): pixels the net is unsure of count for little.
+pub const MASK_WEIGHT_POWER: i32 = 3;
 /// Total weight below which no plane is fitted (the mask is empty).
 const MIN_TOTAL_WEIGHT: f64 = 1e-9;
 /// Smallest-to-largest eigenvalue ratio of `Pᵀ W P` below which the points are collinear or

@@ -14,7 +14,7 @@ use nalgebra::{Point2, Point3, Vector3};
 use rand::{RngExt as _, SeedableRng as _};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{GeomError, Intrinsics, PlaneFit, fit_plane_weighted};
+use crate::{GeomError, Intrinsics, PlaneFit, fit_plane_weighted, median};
 
 /// DNet's ground test.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -176,20 +176,6 @@ fn image_height(depth_m: &[f32], width: usize) -> Result<usize, GeomError> {
         )));
     }
     Ok(depth_m.len() / width)
-}
-
-/// The median of `values` (sorted in place); `None` when empty.
-fn median(values: &mut [f64]) -> Option<f64> {
-    if values.is_empty() {
-        return None;
-    }
-    values.sort_by(f64::total_cmp);
-    let mid = values.len() / 2;
-    Some(if values.len().is_multiple_of(2) {
-        (values[mid - 1] + values[mid]) / 2.0
-    } else {
-        values[mid]
-    })
 }
 
 #[cfg(test)]

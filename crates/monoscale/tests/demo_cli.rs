@@ -62,6 +62,9 @@ fn quick_demo_moves_the_committed_model_toward_metric() {
         "scaled.plane_iou",
         "scaled.vo.trans_err_pct",
         "unscaled.vo.trans_err_pct",
+        "scaled.factor_sources.exact_depth_predicted_mask",
+        "scaled.factor_sources.predicted_depth_exact_road",
+        "scaled.factor_sources.road_depth_ratio",
     ] {
         assert!(number(&report, key).is_finite(), "{key}");
     }
@@ -79,7 +82,9 @@ fn quick_demo_moves_the_committed_model_toward_metric() {
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        md.contains("figures/frame.png") && md.contains("--quick"),
+        md.contains("figures/frame.png")
+            && md.contains("--quick")
+            && md.contains("Where the scale factor's error comes from"),
         "{md}"
     );
 

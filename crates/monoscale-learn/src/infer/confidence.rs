@@ -3,7 +3,7 @@
 //! where a road would be (under the camera, about level).
 
 use monoscale_geom::nalgebra::{Point2, Vector3};
-use monoscale_geom::{Intrinsics, fit_plane_weighted};
+use monoscale_geom::{Intrinsics, MASK_WEIGHT_POWER, fit_plane_weighted};
 use serde::Serialize;
 
 /// Least share of the image (mask weight per pixel) the ground must cover.
@@ -50,7 +50,7 @@ pub fn scale_confidence(
         }
         let pixel = Point2::new((i % width) as f64, (i / width) as f64);
         points.push(intrinsics.backproject(&pixel, f64::from(d)));
-        weights.push(f64::from(m.clamp(0.0, 1.0)).powi(3));
+        weights.push(f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER));
     }
     let fit = fit_plane_weighted(&points, &weights).ok()?;
     if !(fit.height_m.is_finite() && fit.height_m > 0.0) {

@@ -10,6 +10,7 @@
 use burn::tensor::module::avg_pool2d;
 use burn::tensor::ops::AvgPoolOptions;
 use burn::tensor::{Device, Tensor};
+use monoscale_geom::MASK_WEIGHT_POWER;
 
 use crate::geometry::pixel_grid;
 
@@ -80,7 +81,7 @@ pub fn fit_ground_plane(
     let device = depth.device();
     let pixels = subsampled_pixels(h, w, &device).expand([b, 3, h * w]); // [B, 3, n]
     let points = inv_k.matmul(pixels) * depth.reshape([b, 1, h * w]); // [B, 3, n]
-    let weights = mask.powi_scalar(3).reshape([b, h * w]); // [B, n]
+    let weights = mask.powi_scalar(MASK_WEIGHT_POWER).reshape([b, h * w]); // [B, n]
     fit_plane_to_points(points, weights, camera_heights_m)
 }
 

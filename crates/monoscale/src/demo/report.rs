@@ -13,7 +13,7 @@ use super::ablation::AblationRow;
 use super::pictures::Figures;
 use super::plan::{DemoPlan, SEQUENCES, SIZE};
 use super::stages::{StageRecord, StageSource};
-use crate::eval_run::{RunEvaluation, SEGMENT_LENGTHS_M};
+use crate::eval_run::{FactorSources, RunEvaluation, SEGMENT_LENGTHS_M};
 
 /// How close to 1 a metric model's scale factor and depth ratio must be.
 const METRIC_TOLERANCE: f64 = 0.05;
@@ -72,6 +72,8 @@ pub struct ModelReport {
     pub scale_std: Option<f64>,
     /// IoU of the plane mask (> 0.5) with the exact road.
     pub plane_iou: Option<f64>,
+    /// Where the scale factor's error comes from (the mask or the depth's shape).
+    pub factor_sources: Option<FactorSources>,
     /// Depth.
     pub depth: DepthSummary,
     /// Odometry.
@@ -86,6 +88,7 @@ impl ModelReport {
             scale_mean: e.scale_mean,
             scale_std: e.scale_std,
             plane_iou: e.plane_iou,
+            factor_sources: e.factor_sources.clone(),
             depth: DepthSummary {
                 abs_rel: none.metrics.abs_rel,
                 gt_over_pred_median,
@@ -258,6 +261,9 @@ impl DemoReport {
             self.results_table()
         );
         let _ = writeln!(md, "{}\n", self.meaning());
+        if let Some(table) = self.factor_sources_table() {
+            let _ = writeln!(md, "{table}");
+        }
         let _ = writeln!(
             md,
             "## The paper's claims, checked\n\n| claim | measured | |\n|---|---|---|"
@@ -374,6 +380,53 @@ impl DemoReport {
             SEGMENT_LENGTHS_M
         );
         t
+    }
+
+    /// The scale factor beside the fits that swap the mask or the depth for the truth, and
+    /// the ratios a right factor would read (docs/training.md, "Where the factor's error
+    /// comes from"); `None` when neither model has them.
+    fn factor_sources_table(&self) -> Option<String> {
+        let (u, s) = (&self.unscaled, &self.scaled);
+        if u.factor_sources.is_none() && s.factor_sources.is_none() {
+            return None;
+        }
+        let mut t = String::from(
+            "## Where the scale factor's error comes from\n\nThe same plane fit (every pixel, \
+             weights mask³) with one input at a time swapped for the truth. A right factor \
+             equals the depth's own error on the road.\n\n| | unscaled model | scaled model |\n\
+             |---|---|---|\n",
+        );
+        let mut row = |name: &str, f: fn(&FactorSources) -> f64| {
+            let v = |m: &ModelReport| f3(m.factor_sources.as_ref().map(f));
+            let _ = writeln!(t, "| {name} | {} | {} |", v(u), v(s));
+        };
+        row("factor: predicted depth, predicted mask", |f| {
+            f.predicted_depth_predicted_mask
+        });
+        row(
+            "factor: exact depth, predicted mask (1: the mask holds the road alone)",
+            |f| f.exact_depth_predicted_mask,
+        );
+        row(
+            "factor: predicted depth, exact road (the factor with a perfect mask)",
+            |f| f.predicted_depth_exact_road,
+        );
+        row(
+            "exact / predicted depth on the road (what a right factor reads)",
+            |f| f.road_depth_ratio,
+        );
+        row("exact / predicted depth off the road", |f| {
+            f.off_road_depth_ratio
+        });
+        let translation =
+            |m: &ModelReport| f3(m.vo.as_ref().map(|v| v.scale_aligned.alignment_scale));
+        let _ = writeln!(
+            t,
+            "| exact / predicted translation (the VO scale alignment) | {} | {} |",
+            translation(u),
+            translation(s)
+        );
+        Some(t)
     }
 
     /// Two sentences on what the numbers mean, from the numbers.

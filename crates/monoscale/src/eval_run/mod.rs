@@ -2,11 +2,12 @@
 //! a KITTI odometry dataset, scored against its ground truth: depth with no scaling, with the
 //! camera-height scale factor and with median scaling (where the data has exact depth: the
 //! synthetic world); the plane mask's IoU with the exact road (synthetic); the scale factor's
-//! mean and spread; the egomotion net's odometry with and without scale alignment (where the
-//! data has poses), over segments sized for the data (KITTI's 100–800 m, or a fifth of that
-//! for the synthetic world's short drives).
+//! mean and spread, and where its error comes from (synthetic); the egomotion net's odometry
+//! with and without scale alignment (where the data has poses), over segments sized for the
+//! data (KITTI's 100–800 m, or a fifth of that for the synthetic world's short drives).
 
 mod data;
+mod factor_sources;
 mod motion;
 
 use std::path::{Path, PathBuf};
@@ -24,7 +25,10 @@ use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::infer::RunModel;
 use serde::Serialize;
 
+use factor_sources::{FactorSourcesAccumulator, FrameInputs};
+
 pub use data::ScoringData;
+pub use factor_sources::FactorSources;
 pub use motion::{MotionEvaluation, SEGMENT_LENGTHS_M, score_trajectory};
 
 /// `max_frames` for scoring every frame of the sequence.
@@ -91,6 +95,9 @@ pub struct RunEvaluation {
     pub scale_mean: Option<f64>,
     /// Standard deviation of the per-frame scale factors.
     pub scale_std: Option<f64>,
+    /// Where the scale factor's error comes from: the mask or the depth's shape (data with
+    /// exact depth and road masks, runs with a plane net).
+    pub factor_sources: Option<FactorSources>,
     /// The scale factor of every frame whose plane fit found a plane.
     #[serde(skip)]
     pub frame_scales: Vec<ScaleFactorRow>,
@@ -157,6 +164,11 @@ pub fn evaluate_model(
     let (mut dnet, mut ransac) = (Vec::with_capacity(count), Vec::with_capacity(count));
     let mut frame_scales = Vec::new();
     let (mut intersection, mut union) = (0usize, 0usize);
+    let mut sources = FactorSourcesAccumulator::new(
+        seq.intrinsics,
+        seq.camera_height_m,
+        DepthOptions::default().max_depth_m,
+    );
     for start in (0..count).step_by(BATCH) {
         let positions: Vec<usize> = (start..(start + BATCH).min(count)).collect();
         let images: Vec<ImageF32> = positions
@@ -168,6 +180,11 @@ pub fn evaluate_model(
         for (&p, prediction) in positions.iter().zip(predictions) {
             let frame = &seq.frames[p];
             let known = seq.camera_height_m;
+            let exact = frame
+                .depth_path
+                .as_ref()
+                .map(|path| read_depth_png(path))
+                .transpose()?;
             dnet.push(
                 dnet_camera_height(
                     &prediction.depth_m,
@@ -188,11 +205,6 @@ pub fn evaluate_model(
                 .ok()
                 .map(|fit| known / fit.height_m),
             );
-            if let Some(depth_path) = &frame.depth_path {
-                let exact = read_depth_png(depth_path)?;
-                let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
-                pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
-            }
             if let Some(s) = prediction.scale_factor {
                 factors.push(s);
                 frame_scales.push(ScaleFactorRow {
@@ -216,6 +228,21 @@ pub fn evaluate_model(
                     intersection += usize::from(m && g);
                     union += usize::from(m || g);
                 }
+                if let Some(exact) = &exact {
+                    let inputs = FrameInputs {
+                        predicted_depth_m: &prediction.depth_m,
+                        predicted_mask: mask,
+                        exact_depth_m: &exact.depth_m,
+                        road: &ground,
+                        width: w,
+                    };
+                    let name = format!("sequence {number:02} frame {}", frame.index);
+                    sources.add(&inputs, &name)?;
+                }
+            }
+            if let Some(exact) = exact {
+                let gt = DepthMap::new(exact.width, exact.height, exact.depth_m)?;
+                pairs.push((gt, DepthMap::new(w, h, prediction.depth_m)?));
             }
         }
     }
@@ -264,6 +291,7 @@ pub fn evaluate_model(
         plane_iou: (union > 0).then(|| intersection as f64 / union as f64),
         scale_mean,
         scale_std,
+        factor_sources: sources.finish(),
         frame_scales,
         odometry,
     })
