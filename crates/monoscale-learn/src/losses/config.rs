@@ -12,9 +12,11 @@ use super::LossTerm;
 /// are unaffected, but a term linear in metres (`L_TS`, pose consistency, pose supervision,
 /// `L_cam`) is 30 times larger here for the same geometry, so with these same weights it
 /// counts 30 times more against the others than in the reference. The checked-in training
-/// presets therefore restate those weights for metres (pose consistency 5 / 30, translation
-/// scaling 0.6 / 30; docs/training.md has the experiment); the defaults here stay the
-/// reference's numbers.
+/// presets therefore restate pose consistency for metres (5 / 30) and keep the reference's
+/// translation scaling 0.6, which an experiment chose over 0.6 / 30 (docs/training.md, "Units
+/// and two decisions"), restated as 0.2 for the Euclidean distance `L_TS` measures here where
+/// the reference averages the three components' errors (the same pull on a forward motion;
+/// [`super::translation_scaling_loss`]). The defaults here stay the reference's numbers.
 #[derive(Config, Debug)]
 pub struct LossConfig {
     /// SSIM share `α` of the photometric error `α (1 - SSIM) / 2 + (1 - α) L1`.

@@ -6,9 +6,11 @@
 //! printed paper while this was written, so each term's doc gives its formula instead. Where a
 //! form was checked against the reference implementation (utiasSTARS/learned_scale_recovery,
 //! `losses.py`, `train_plane.py`, `models/plane_net.py`), the doc says so or says how it
-//! differs: SSIM, smoothness, depth consistency, `L_DS` (relative) and `L_TS` match; the plane
-//! fit subsamples where the reference interpolates; plane consistency is relative to the
-//! height where the reference's is absolute.
+//! differs: SSIM, smoothness, depth consistency and `L_DS` (relative) match; `L_TS` is the
+//! Euclidean distance where the reference averages the components' absolute errors (so that
+//! the pull keeps the translation's direction); the plane fit subsamples where the reference
+//! interpolates; plane consistency is relative to the height where the reference's is
+//! absolute.
 
 mod coarse;
 mod config;

@@ -37,16 +37,32 @@ pub fn depth_scaling_loss(depth_m: Tensor<4>, plane: &GroundPlane) -> Tensor<1> 
     masked_mean(per_image.reshape([b]), plane.valid.clone())
 }
 
-/// Translation-scaling loss `L_TS = mean |t - sg(s · t)|` (metres, over the three components),
-/// averaged over the batch elements with a valid plane: the egomotion net's translation is
-/// pulled toward the metric scale of the target frame's plane fit.
+/// Smoothing length (metres) of the translation-scaling distance: `sqrt(|d|² + ε²) - ε` keeps
+/// the gradient finite where the translation already has the target's length (`d = 0`).
+const TRANSLATION_DISTANCE_EPS_M: f32 = 1e-4;
+
+/// Translation-scaling loss `L_TS = mean ‖t - sg(s · t)‖` (metres, the Euclidean distance of
+/// each translation to its rescaled self), averaged over the batch elements with a valid
+/// plane: the egomotion net's translation is pulled toward the metric scale of the target
+/// frame's plane fit.
+///
+/// The distance is Euclidean so that the pull runs along `t` itself: `‖t - s t‖ = |1 - s| ‖t‖`
+/// has the gradient `sign(1 - s) · t / ‖t‖`, which changes the length and keeps the direction.
+/// A per-component `|t_i - s t_i|` would push every component by the same amount whatever
+/// its size, turning the small lateral and vertical parts of a forward motion as fast as it
+/// stretches the forward one (docs/training.md, "The translation-scaling loss's direction").
 ///
 /// # Shapes
 /// `translation_m` `[B, 3]` (of `T_source_target`); returns `[1]`.
 pub fn translation_scaling_loss(translation_m: Tensor<2>, plane: &GroundPlane) -> Tensor<1> {
     let [b, _] = translation_m.dims();
     let target = translation_m.clone().detach() * plane.scale.clone().detach().reshape([b, 1]);
-    let per_pose = (translation_m - target).abs().mean_dim(1).reshape([b]);
+    let squared = (translation_m - target)
+        .powi_scalar(2)
+        .sum_dim(1)
+        .reshape([b]); // [B]
+    let eps = TRANSLATION_DISTANCE_EPS_M;
+    let per_pose = (squared + eps * eps).sqrt() - eps; // [B]
     masked_mean(per_pose, plane.valid.clone())
 }
 
@@ -74,8 +90,9 @@ mod tests {
         let ds: f32 = depth_scaling_loss(depth, &p).into_scalar();
         assert!((ds - 1.0).abs() < 1e-6, "{ds}");
         let t = Tensor::<2>::from_floats([[0.2, 0.0, -1.0], [5.0, 5.0, 5.0]], &device);
+        // ‖t - 0.5 t‖ = 0.5 ‖(0.2, 0, -1)‖ = 0.5 · 1.04^½.
         let ts: f32 = translation_scaling_loss(t, &p).into_scalar();
-        assert!((ts - 0.6 / 3.0).abs() < 1e-6, "{ts}");
+        assert!((ts - 0.5 * 1.04f32.sqrt()).abs() < 1e-4, "{ts}");
     }
 
     #[test]
@@ -95,5 +112,28 @@ mod tests {
             .try_into_vec()
             .unwrap();
         assert!(g.iter().all(|x| (x - 1.0 / 60.0).abs() < 1e-6), "{g:?}");
+    }
+
+    /// The translation-scaling pull changes a translation's length along its own direction:
+    /// for `s > 1` the gradient is `-t / ‖t‖` (halved by the mean over two poses), however
+    /// small the lateral and vertical parts are; at `s = 1` it is zero, not NaN.
+    #[test]
+    fn translation_scaling_keeps_the_direction_and_stays_finite_at_the_target() {
+        let device = Device::flex().autodiff();
+        let rows = [[0.05, -0.02, 1.0], [0.3, 0.01, -0.8]];
+        let gradient = |scale: f32| -> Vec<f32> {
+            let t = Tensor::<2>::from_floats(rows, &device).require_grad();
+            let p = plane([scale, scale], [1.0, 1.0], &device);
+            let grads = translation_scaling_loss(t.clone(), &p).backward();
+            t.grad(&grads).unwrap().into_data().try_into_vec().unwrap()
+        };
+        for (row, grad) in rows.iter().zip(gradient(1.2).chunks(3)) {
+            let norm = row.iter().map(|x: &f32| x * x).sum::<f32>().sqrt();
+            for (x, dx) in row.iter().zip(grad) {
+                assert!((dx + 0.5 * x / norm).abs() < 1e-4, "{grad:?} for {row:?}");
+            }
+        }
+        let at_target = gradient(1.0);
+        assert!(at_target.iter().all(|x| x.abs() < 1e-6), "{at_target:?}");
     }
 }
