@@ -90,9 +90,11 @@ mod tests {
         let ds: f32 = depth_scaling_loss(depth, &p).into_scalar();
         assert!((ds - 1.0).abs() < 1e-6, "{ds}");
         let t = Tensor::<2>::from_floats([[0.2, 0.0, -1.0], [5.0, 5.0, 5.0]], &device);
-        // ‖t - 0.5 t‖ = 0.5 ‖(0.2, 0, -1)‖ = 0.5 · 1.04^½.
+        // ‖t - 0.5 t‖ = 0.5 ‖(0.2, 0, -1)‖ = 0.5 · 1.04^½, smoothed: sqrt(d² + ε²) - ε.
         let ts: f32 = translation_scaling_loss(t, &p).into_scalar();
-        assert!((ts - 0.5 * 1.04f32.sqrt()).abs() < 1e-4, "{ts}");
+        let eps = TRANSLATION_DISTANCE_EPS_M;
+        let expected = (0.25 * 1.04 + eps * eps).sqrt() - eps;
+        assert!((ts - expected).abs() < 1e-6, "{ts} against {expected}");
     }
 
     #[test]
