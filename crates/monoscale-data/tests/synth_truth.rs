@@ -36,7 +36,7 @@ fn fit_ground(k: &Intrinsics, width: usize, depth_m: &[f32], mask: &[bool]) -> (
         "only {road_pixels} road pixels"
     );
     let weights: Vec<f64> = mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
-    let fit = fit_plane_to_depth(depth_m, &weights, width, k).unwrap();
+    let fit = fit_plane_to_depth(depth_m, &weights, width, k, 0.0).unwrap();
     (fit.normal, fit.height_m)
 }
 

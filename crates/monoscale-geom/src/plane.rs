@@ -1,6 +1,7 @@
 //! The reference (f64) weighted least-squares ground-plane fit of docs/architecture.md, "Scale
-//! recovery": `n = (Pᵀ W P)⁻¹ Pᵀ W 1`, `n̂ = n / |n|`, `h = Σ w (p · n̂) / Σ w`.
-//! The tensor version in monoscale-learn is tested against this one.
+//! recovery": `n = (Pᵀ W P)⁻¹ Pᵀ W 1`, `n̂ = n / |n|`, `h = Σ w (p · n̂) / Σ w`, and its robust
+//! form (iteratively reweighted, "The robust plane fit"). The tensor versions in
+//! monoscale-learn are tested against these.
 
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
@@ -14,6 +15,10 @@ const MIN_TOTAL_WEIGHT: f64 = 1e-9;
 /// Smallest-to-largest eigenvalue ratio of `Pᵀ W P` below which the points are collinear or
 /// coincident and the plane is not determined.
 const MIN_CONDITION: f64 = 1e-12;
+/// Refits of the robust plane fit after the plain one ([`fit_plane_robust`]): on the demo's
+/// test sequence the factor moves by less than 0.01 after the fifth (docs/training.md, "The
+/// robust plane fit").
+pub const ROBUST_ITERATIONS: usize = 5;
 
 /// A fitted plane `n̂ · p = h` in camera coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,10 +86,52 @@ pub fn fit_plane_weighted(points: &[Point3<f64>], weights: &[f64]) -> Result<Pla
     Ok(PlaneFit { normal, height_m })
 }
 
+/// The Cauchy weight `1 / (1 + (r / c)²)` of a point whose distance from the plane, relative
+/// to the plane's height, is `r = (n̂ · p − h) / h`: 1 on the plane, ½ at `r = c`; no point is
+/// ever dropped outright, so the fit stays smooth in the points.
+fn cauchy_weight(fit: &PlaneFit, point: &Point3<f64>, cauchy_scale: f64) -> f64 {
+    let relative = (fit.normal.dot(&point.coords) - fit.height_m) / fit.height_m;
+    1.0 / (1.0 + (relative / cauchy_scale).powi(2))
+}
+
+/// The robust plane fit (docs/architecture.md, "Scale recovery"; beyond the paper): the plain
+/// [`fit_plane_weighted`], then [`ROBUST_ITERATIONS`] refits in which each point's weight is
+/// multiplied by the Cauchy weight `1 / (1 + (r / c)²)` of its relative distance
+/// `r = (n̂ · p − ĥ) / ĥ` from the previous plane. Points of the mask that are not on the road
+/// (a raised sidewalk, a kerb, a car's lower edge) then count for little: with `c = 0.05` a
+/// sidewalk 9 % of the camera height above the road weighs a quarter of a road point.
+///
+/// `cauchy_scale` is `c`; `c <= 0` (or not finite) gives the plain fit, the paper's. Errors as
+/// [`fit_plane_weighted`]; a plane through or behind the camera (`ĥ <= 0`) is returned as the
+/// plain fit found it, without reweighting.
+pub fn fit_plane_robust(
+    points: &[Point3<f64>],
+    weights: &[f64],
+    cauchy_scale: f64,
+) -> Result<PlaneFit, GeomError> {
+    let mut fit = fit_plane_weighted(points, weights)?;
+    if !(cauchy_scale.is_finite() && cauchy_scale > 0.0) {
+        return Ok(fit);
+    }
+    for _ in 0..ROBUST_ITERATIONS {
+        if !(fit.height_m.is_finite() && fit.height_m > 0.0) {
+            break;
+        }
+        let reweighted: Vec<f64> = points
+            .iter()
+            .zip(weights)
+            .map(|(p, &w)| w * cauchy_weight(&fit, p, cauchy_scale))
+            .collect();
+        fit = fit_plane_weighted(points, &reweighted)?;
+    }
+    Ok(fit)
+}
+
 /// Fits the road plane to a depth map: every pixel with a positive, finite depth is
 /// back-projected through `intrinsics` and weighted by `weights` (a ground mask, or the plane
-/// network's output), then [`fit_plane_weighted`] gives the normal and the camera height ĥ.
-/// This is the f64 reference of the paper's scale recovery, `s = h_known / ĥ`.
+/// network's output), then [`fit_plane_robust`] with `cauchy_scale` (0: the paper's plain
+/// weighted least squares) gives the normal and the camera height ĥ. This is the f64
+/// reference of the scale recovery, `s = h_known / ĥ`.
 ///
 /// `depth_m` and `weights` are row-major, `width` pixels per row; errors as
 /// [`fit_plane_weighted`], plus a size mismatch.
@@ -93,6 +140,7 @@ pub fn fit_plane_to_depth(
     weights: &[f64],
     width: usize,
     intrinsics: &Intrinsics,
+    cauchy_scale: f64,
 ) -> Result<PlaneFit, GeomError> {
     if depth_m.len() != weights.len() || width == 0 || !depth_m.len().is_multiple_of(width) {
         return Err(GeomError::Invalid(format!(
@@ -111,7 +159,7 @@ pub fn fit_plane_to_depth(
             (intrinsics.backproject(&pixel, f64::from(d)), w)
         })
         .unzip();
-    fit_plane_weighted(&points, &point_weights)
+    fit_plane_robust(&points, &point_weights, cauchy_scale)
 }
 
 #[cfg(test)]
@@ -191,9 +239,57 @@ mod tests {
             }
         }
         depth[8 * w] = 500.0; // weight 0: an outlier that must not count
-        let fit = fit_plane_to_depth(&depth, &weights, w, &k).unwrap();
+        let fit = fit_plane_to_depth(&depth, &weights, w, &k, 0.0).unwrap();
         assert_relative_eq!(fit.height_m, 1.7, max_relative = 1e-5);
         assert_relative_eq!(fit.normal.y, 1.0, epsilon = 1e-5);
-        assert!(fit_plane_to_depth(&depth, &weights[1..], w, &k).is_err());
+        assert!(fit_plane_to_depth(&depth, &weights[1..], w, &k, 0.0).is_err());
+    }
+
+    /// A level road 1.7 m below the camera and, in the same mask, sidewalks raised 0.15 m on
+    /// both sides: a third of the points ([`road_points`] lays the level road along -z).
+    fn road_and_sidewalk() -> (Vec<Point3<f64>>, Vec<f64>) {
+        let mut pts = road_points(1.7, 0.0);
+        for j in 1..=20 {
+            for i in (-8..=-6).chain(6..=8) {
+                pts.push(Point3::new(f64::from(i), 1.55, -f64::from(j)));
+            }
+        }
+        let w = vec![1.0; pts.len()];
+        (pts, w)
+    }
+
+    #[test]
+    fn the_robust_fit_finds_the_road_beside_a_raised_sidewalk() {
+        let (pts, w) = road_and_sidewalk();
+        let plain = fit_plane_weighted(&pts, &w).unwrap();
+        assert!(
+            (plain.height_m - 1.7).abs() > 0.01,
+            "the sidewalk must move the plain fit: {}",
+            plain.height_m
+        );
+        let robust = fit_plane_robust(&pts, &w, 0.05).unwrap();
+        assert!(
+            (robust.height_m - 1.7).abs() < 0.5 * (plain.height_m - 1.7).abs(),
+            "robust {} against plain {}",
+            robust.height_m,
+            plain.height_m
+        );
+        assert!(robust.normal.angle(&Vector3::y()) < plain.normal.angle(&Vector3::y()));
+    }
+
+    #[test]
+    fn the_robust_fit_keeps_an_exact_plane_and_turns_off_at_zero_scale() {
+        let pts = road_points(1.7, 0.05);
+        let fit = fit_plane_robust(&pts, &vec![1.0; pts.len()], 0.05).unwrap();
+        assert_relative_eq!(fit.height_m, 1.7, epsilon = 1e-10);
+        let (pts, w) = road_and_sidewalk();
+        let plain = fit_plane_weighted(&pts, &w).unwrap();
+        for off in [0.0, -1.0, f64::NAN] {
+            assert_eq!(
+                fit_plane_robust(&pts, &w, off).unwrap(),
+                plain,
+                "scale {off}"
+            );
+        }
     }
 }

@@ -71,12 +71,14 @@ fn assert_all_terms_finite(inputs: &Inputs) {
         depth_t.clone(),
         inv_k.clone(),
         &[CAMERA_HEIGHT_M as f32],
+        0.0,
     );
     let prior_plane = fit_ground_plane(
         plane_region_prior(H, W, &device),
         depth_t.clone().detach(),
         inv_k.clone(),
         &[CAMERA_HEIGHT_M as f32],
+        0.0,
     );
     let terms = vec![
         (LossTerm::Reconstruction, reconstruction_loss(min_pe, keep)),
@@ -164,6 +166,7 @@ fn zero_plane_weights_are_finite_and_report_no_plane() {
         image_tensor(&inputs.depth_target, 1, &device),
         inv_k,
         &[CAMERA_HEIGHT_M as f32],
+        0.0,
     );
     assert_eq!(plane.valid_flags(), vec![false]);
     let ds: f32 =

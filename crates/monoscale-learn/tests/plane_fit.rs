@@ -1,13 +1,13 @@
 //! The tensor ground-plane fit on synthetic-world frames: camera height and normal from the
-//! ground mask and the exact depth, agreement with `monoscale_geom::fit_plane_weighted`, the
+//! ground mask and the exact depth, agreement with `monoscale_geom`'s plain and robust fits, the
 //! scale factor, and its gradients.
 
 mod common;
 
 use burn::tensor::{Device, Tensor};
 use common::*;
-use monoscale_geom::fit_plane_weighted;
 use monoscale_geom::nalgebra::{Point2, Point3, Vector3};
+use monoscale_geom::{fit_plane_robust, fit_plane_weighted};
 use monoscale_learn::scale::{PLANE_DOWNSAMPLE, fit_ground_plane};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 
@@ -36,6 +36,7 @@ fn recovers_camera_height_and_normal_over_the_ground_mask() {
             image_tensor(&view.depth, 1, &device),
             inv_k.clone(),
             &[CAMERA_HEIGHT_M as f32],
+            0.0,
         );
         assert_eq!(fit.valid_flags(), vec![true]);
         let h = to_vec(fit.height_m)[0];
@@ -65,6 +66,7 @@ fn doubled_depth_gives_scale_one_half() {
         image_tensor(&view.depth, 1, &device).mul_scalar(2.0),
         inv_k,
         &[CAMERA_HEIGHT_M as f32],
+        0.0,
     );
     let (h, s) = (to_vec(fit.height_m)[0], to_vec(fit.scale)[0]);
     eprintln!("depth ×2: h = {h:.5} m, s = {s:.5}");
@@ -79,7 +81,7 @@ fn doubled_depth_gives_scale_one_half() {
 }
 
 #[test]
-fn agrees_with_the_f64_reference_fit() {
+fn agrees_with_the_f64_reference_fit_plain_and_robust() {
     let device = Device::flex();
     let (_, inv_k) = k_tensors(1, &device);
     let view = target();
@@ -92,12 +94,6 @@ fn agrees_with_the_f64_reference_fit() {
         .zip(&noise)
         .map(|(g, r)| if *g > 0.5 { 0.4 + 0.6 * r } else { 0.1 * r })
         .collect();
-    let fit = fit_ground_plane(
-        image_tensor(&mask, 1, &device),
-        image_tensor(&depth, 1, &device),
-        inv_k,
-        &[CAMERA_HEIGHT_M as f32],
-    );
     let intr = intrinsics();
     let (mut points, mut weights) = (Vec::new(), Vec::new());
     for v in (0..H).step_by(PLANE_DOWNSAMPLE) {
@@ -109,25 +105,61 @@ fn agrees_with_the_f64_reference_fit() {
             weights.push(f64::from(mask[i]).powi(3));
         }
     }
-    let reference = fit_plane_weighted(&points, &weights).unwrap();
-    let h = f64::from(to_vec(fit.height_m)[0]);
-    let n = to_vec(fit.normal);
-    let dn =
-        (Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2])) - reference.normal).norm();
-    eprintln!(
-        "tensor fit h {h} vs f64 {}, |Δn| {dn:.2e}",
-        reference.height_m
+    let plain_height = fit_plane_weighted(&points, &weights).unwrap().height_m;
+    for cauchy_scale in [0.0f32, 0.05] {
+        let fit = fit_ground_plane(
+            image_tensor(&mask, 1, &device),
+            image_tensor(&depth, 1, &device),
+            inv_k.clone(),
+            &[CAMERA_HEIGHT_M as f32],
+            cauchy_scale,
+        );
+        let reference = fit_plane_robust(&points, &weights, f64::from(cauchy_scale)).unwrap();
+        let h = f64::from(to_vec(fit.height_m)[0]);
+        let n = to_vec(fit.normal);
+        let dn = (Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]))
+            - reference.normal)
+            .norm();
+        eprintln!(
+            "Cauchy scale {cauchy_scale}: tensor fit h {h} vs f64 {} (plain {plain_height}), \
+             |Δn| {dn:.2e}",
+            reference.height_m
+        );
+        assert!(
+            (h - reference.height_m).abs() < MAX_REFERENCE_DIFFERENCE * reference.height_m,
+            "{h} vs {}",
+            reference.height_m
+        );
+        assert!(
+            dn < MAX_REFERENCE_DIFFERENCE,
+            "normal {n:?} vs {:?}",
+            reference.normal
+        );
+    }
+}
+
+#[test]
+fn the_robust_fit_keeps_the_exact_road_and_its_gradient_is_finite() {
+    let device = Device::flex().autodiff();
+    let (_, inv_k) = k_tensors(1, &device);
+    let view = target();
+    let depth = image_tensor(&view.depth, 1, &device).require_grad();
+    let fit = fit_ground_plane(
+        image_tensor(&view.ground, 1, &device),
+        depth.clone(),
+        inv_k,
+        &[CAMERA_HEIGHT_M as f32],
+        0.05,
     );
+    let h = f64::from(to_vec(fit.height_m.clone())[0]);
     assert!(
-        (h - reference.height_m).abs() < MAX_REFERENCE_DIFFERENCE * reference.height_m,
-        "{h} vs {}",
-        reference.height_m
+        (h - CAMERA_HEIGHT_M).abs() < MAX_HEIGHT_ERROR * CAMERA_HEIGHT_M,
+        "camera height {h}"
     );
-    assert!(
-        dn < MAX_REFERENCE_DIFFERENCE,
-        "normal {n:?} vs {:?}",
-        reference.normal
-    );
+    let grads = fit.height_m.sum().backward();
+    let g = to_vec(depth.grad(&grads).unwrap());
+    assert!(g.iter().all(|x| x.is_finite()), "a non-finite gradient");
+    assert!(g.iter().any(|&x| x != 0.0), "no gradient at all");
 }
 
 #[test]
@@ -150,7 +182,7 @@ fn height_gradients_match_central_differences() {
         .map(|(g, r)| if *g > 0.5 { 0.7 + 0.2 * r } else { 0.05 })
         .collect();
     let height = |d: Tensor<4>, m: Tensor<4>| {
-        fit_ground_plane(m, d, inv_k.clone(), &[CAMERA_HEIGHT_M as f32]).height_m
+        fit_ground_plane(m, d, inv_k.clone(), &[CAMERA_HEIGHT_M as f32], 0.0).height_m
     };
     let d_leaf = image_tensor(&depth, 1, &device).require_grad();
     let m_leaf = image_tensor(&mask, 1, &device).require_grad();

@@ -99,6 +99,7 @@ impl ToyScene {
             depth.clone(),
             self.inv_k.clone(),
             &[CAMERA_HEIGHT_M as f32],
+            0.0,
         );
         let config = LossConfig::new();
         match losses {
@@ -197,8 +198,14 @@ fn train_per_pixel(losses: Losses) -> (Vec<f32>, f32, f32) {
         model = optim.step(learning_rate(step), model, grads);
     }
     let depth = scene.depth_true * model.log_depth_scale.val().exp();
-    let height =
-        fit_ground_plane(scene.mask, depth, scene.inv_k, &[CAMERA_HEIGHT_M as f32]).height_m;
+    let height = fit_ground_plane(
+        scene.mask,
+        depth,
+        scene.inv_k,
+        &[CAMERA_HEIGHT_M as f32],
+        0.0,
+    )
+    .height_m;
     (
         to_vec(model.log_depth_scale.val().exp()),
         model.log_translation_scale.val().exp().into_scalar(),

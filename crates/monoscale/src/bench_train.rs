@@ -119,10 +119,12 @@ pub fn run(args: &TrainBenchArgs) -> anyhow::Result<()> {
 }
 
 /// The kitti preset (the paper's settings) at the benchmark's size, batch and widths, without
-/// depth-weighted reconstruction: the PyTorch twin's step has no such weighting.
+/// depth-weighted reconstruction and with the paper's plain plane fit: the PyTorch twin's step
+/// has no such weighting and no robust refits.
 fn bench_config(args: &TrainBenchArgs) -> anyhow::Result<TrainConfig> {
     let mut config = TrainConfig::preset("kitti")?;
     config.loss.depth_weighted_reconstruction = false;
+    config.loss.plane_fit_cauchy_scale = Some(0.0);
     config.model.height = args.height;
     config.model.width = args.width;
     config.model.encoder_width_multiplier = args.width_multiplier;

@@ -201,6 +201,7 @@ impl RunModel {
                     depth.clone(),
                     inv_k,
                     &vec![camera_height_m as f32; b],
+                    self.config.loss.plane_fit_cauchy(),
                 );
                 let valid = fit.valid_flags();
                 let scale: Vec<f32> = to_vec(fit.scale.reshape([b, 1, 1, 1]))?;

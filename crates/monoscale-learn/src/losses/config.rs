@@ -74,6 +74,15 @@ pub struct LossConfig {
     /// set it for the comparison).
     #[config(default = 0.0)]
     pub camera_height: f32,
+    /// The Cauchy scale `c` of the robust plane fit that gives the scale factor `s` in stage 3,
+    /// `infer` and `eval` (`monoscale_geom::fit_plane_robust`; beyond the paper): each masked
+    /// point is reweighted by `1 / (1 + (r / c)²)` of its distance from the plane relative to
+    /// the camera height, so raised sidewalks and kerbs in the mask count for little. 0 gives
+    /// the paper's plain weighted least squares (as is an absent key, and stage 2's fit over the
+    /// training region always). 0.05 in the checked-in presets (docs/training.md, "The robust
+    /// plane fit: an experiment"). Absent (configs older than the key): the plain fit they were
+    /// trained with; read it through [`LossConfig::plane_fit_cauchy`].
+    pub plane_fit_cauchy_scale: Option<f32>,
     /// Weight of the plane-consistency term of the plane net (`lambda_plane`).
     #[config(default = 25.0)]
     pub plane: f32,
@@ -108,6 +117,12 @@ impl LossConfig {
             }
             _ => base,
         }
+    }
+
+    /// The plane fit's Cauchy scale, [`LossConfig::plane_fit_cauchy_scale`] (0 when absent:
+    /// the plain fit).
+    pub fn plane_fit_cauchy(&self) -> f32 {
+        self.plane_fit_cauchy_scale.unwrap_or(0.0)
     }
 
     /// [`LossConfig::photometric_scales`] as a divisor (at least 1).

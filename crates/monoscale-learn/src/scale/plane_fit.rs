@@ -6,11 +6,16 @@
 //! whose weights sum to about zero, whose points do not span a plane, or whose fitted height is
 //! not positive is reported invalid (`valid = 0`, `s = 1`) and computed from safe stand-in values,
 //! so neither the value nor the gradient is ever NaN.
+//!
+//! With a Cauchy scale `c > 0` the fit is the robust one of docs/architecture.md ("The robust
+//! plane fit", beyond the paper): [`ROBUST_ITERATIONS`] refits, each point's weight times
+//! `1 / (1 + (r / c)²)` of its relative distance `r = (n̂ · p − ĥ) / ĥ` from the previous plane.
+//! The reweighting is detached: the gradient flows through the last fit's points and weights.
 
 use burn::tensor::module::avg_pool2d;
 use burn::tensor::ops::AvgPoolOptions;
 use burn::tensor::{Device, Tensor};
-use monoscale_geom::MASK_WEIGHT_POWER;
+use monoscale_geom::{MASK_WEIGHT_POWER, ROBUST_ITERATIONS};
 
 use crate::geometry::pixel_grid;
 
@@ -60,6 +65,7 @@ impl GroundPlane {
 /// Fits the ground plane to predicted depth weighted by the plane network's mask
 /// (docs/architecture.md "Scale recovery"): weights `w = mask³`; mask and depth subsampled by
 /// [`PLANE_DOWNSAMPLE`]; points back-projected at their full-resolution pixel coordinates.
+/// `cauchy_scale` as [`fit_plane_to_points`] (0: the paper's plain weighted least squares).
 ///
 /// # Shapes
 /// `plane_mask` and `depth_m` `[B, 1, H, W]`, `inv_k` `[B, 3, 3]` (full-resolution intrinsics),
@@ -72,6 +78,7 @@ pub fn fit_ground_plane(
     depth_m: Tensor<4>,
     inv_k: Tensor<3>,
     camera_heights_m: &[f32],
+    cauchy_scale: f32,
 ) -> GroundPlane {
     let [b, _, _, _] = depth_m.dims();
     let subsample = AvgPoolOptions::new([1, 1]).with_stride([PLANE_DOWNSAMPLE, PLANE_DOWNSAMPLE]);
@@ -82,7 +89,7 @@ pub fn fit_ground_plane(
     let pixels = subsampled_pixels(h, w, &device).expand([b, 3, h * w]); // [B, 3, n]
     let points = inv_k.matmul(pixels) * depth.reshape([b, 1, h * w]); // [B, 3, n]
     let weights = mask.powi_scalar(MASK_WEIGHT_POWER).reshape([b, h * w]); // [B, n]
-    fit_plane_to_points(points, weights, camera_heights_m)
+    fit_plane_to_points(points, weights, camera_heights_m, cauchy_scale)
 }
 
 /// Full-resolution homogeneous coordinates of the subsampled pixels, `[1, 3, h * w]`.
@@ -92,7 +99,10 @@ fn subsampled_pixels(h: usize, w: usize, device: &Device) -> Tensor<3> {
     pixel_grid(h, w, device) * scale
 }
 
-/// The weighted plane fit of the module doc on explicit points.
+/// The plane fit of the module doc on explicit points: the weighted least-squares fit, then,
+/// for a Cauchy scale `cauchy_scale > 0` (finite), the robust refits (as
+/// `monoscale_geom::fit_plane_robust`, which it is tested against). An element without a
+/// plane is not reweighted.
 ///
 /// A known height that is not positive and finite (callers validate it; monoscale-data does
 /// when it reads a sample) marks its element invalid, `s = 1`, so that it cannot put a NaN or
@@ -108,7 +118,45 @@ pub fn fit_plane_to_points(
     points: Tensor<3>,
     weights: Tensor<2>,
     camera_heights_m: &[f32],
+    cauchy_scale: f32,
 ) -> GroundPlane {
+    let mut fit = weighted_fit(points.clone(), weights.clone(), camera_heights_m);
+    if !(cauchy_scale.is_finite() && cauchy_scale > 0.0) {
+        return fit;
+    }
+    let fixed_points = points.clone().detach();
+    for _ in 0..ROBUST_ITERATIONS {
+        let reweight = cauchy_weights(fixed_points.clone(), &fit, cauchy_scale);
+        fit = weighted_fit(points.clone(), weights.clone() * reweight, camera_heights_m);
+    }
+    fit
+}
+
+/// The detached Cauchy weights `1 / (1 + (r / c)²)`, `[B, N]`, of `points` `[B, 3, N]` against
+/// `fit`, with `r = (n̂ · p − ĥ) / ĥ`; 1 for every point of an element without a plane.
+fn cauchy_weights(points: Tensor<3>, fit: &GroundPlane, cauchy_scale: f32) -> Tensor<2> {
+    let [b, _, n] = points.dims();
+    let normal = fit.normal.clone().detach().reshape([b, 3, 1]);
+    let height = fit
+        .height_m
+        .clone()
+        .detach()
+        .reshape([b, 1, 1])
+        .clamp_min(MIN_HEIGHT_M);
+    let relative = ((points * normal).sum_dim(1) - height.clone()) / height; // [B, 1, N]
+    let weights = relative
+        .div_scalar(cauchy_scale)
+        .powi_scalar(2)
+        .add_scalar(1.0)
+        .recip();
+    let no_plane = fit.valid.clone().reshape([b, 1, 1]).lower_elem(0.5);
+    weights
+        .mask_fill(no_plane.expand([b, 1, n]), 1.0)
+        .reshape([b, n])
+}
+
+/// The weighted least-squares fit of the module doc (the paper's), with its validity checks.
+fn weighted_fit(points: Tensor<3>, weights: Tensor<2>, camera_heights_m: &[f32]) -> GroundPlane {
     let [b, _, n] = points.dims();
     assert_eq!(
         camera_heights_m.len(),
@@ -248,7 +296,7 @@ mod tests {
             burn::tensor::Distribution::Uniform(1.0, 5.0),
             &device,
         );
-        let fit = fit_plane_to_points(points, Tensor::zeros([2, 50], &device), &[1.7, 1.7]);
+        let fit = fit_plane_to_points(points, Tensor::zeros([2, 50], &device), &[1.7, 1.7], 0.0);
         assert_eq!(fit.valid_flags(), vec![false, false]);
         let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
         assert_eq!(scale, vec![1.0, 1.0]);
@@ -270,10 +318,10 @@ mod tests {
         data.extend(z);
         let points = Tensor::<3>::from_data(TensorData::new(data, [1, 3, 30]), &device);
         let weights = Tensor::<2>::ones([1, 30], &device);
-        let good = fit_plane_to_points(points.clone(), weights.clone(), &[1.7]);
+        let good = fit_plane_to_points(points.clone(), weights.clone(), &[1.7], 0.0);
         assert_eq!(good.valid_flags(), vec![true]);
         for known in [0.0, -1.7, f32::NAN, f32::INFINITY] {
-            let fit = fit_plane_to_points(points.clone(), weights.clone(), &[known]);
+            let fit = fit_plane_to_points(points.clone(), weights.clone(), &[known], 0.05);
             assert_eq!(fit.valid_flags(), vec![false], "known height {known}");
             let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
             assert_eq!(scale, vec![1.0], "known height {known}");
@@ -292,7 +340,12 @@ mod tests {
         one.extend(z);
         let data: Vec<f32> = one.iter().cycle().take(3 * 90).copied().collect();
         let points = Tensor::<3>::from_data(TensorData::new(data, [3, 3, 30]), &device);
-        let fit = fit_plane_to_points(points, Tensor::ones([3, 30], &device), &[3.4, 1.7, -1.0]);
+        let fit = fit_plane_to_points(
+            points,
+            Tensor::ones([3, 30], &device),
+            &[3.4, 1.7, -1.0],
+            0.0,
+        );
         assert_eq!(fit.valid_flags(), vec![true, true, false]);
         let scale: Vec<f32> = fit.scale.into_data().try_into_vec().unwrap();
         assert!((scale[0] - 2.0).abs() < 1e-4, "{scale:?}");
@@ -308,7 +361,7 @@ mod tests {
         data.extend(vec![1.7f32; 20]);
         data.extend(z);
         let points = Tensor::<3>::from_data(TensorData::new(data, [1, 3, 20]), &device);
-        let fit = fit_plane_to_points(points, Tensor::ones([1, 20], &device), &[1.7]);
+        let fit = fit_plane_to_points(points, Tensor::ones([1, 20], &device), &[1.7], 0.05);
         assert_eq!(fit.valid_flags(), vec![false]);
     }
 }

@@ -256,6 +256,13 @@ impl TrainConfig {
                  (full resolution down to 1/8)"
             ));
         }
+        let cauchy = self.loss.plane_fit_cauchy();
+        if !(cauchy.is_finite() && cauchy >= 0.0) {
+            return Err(format!(
+                "loss.plane_fit_cauchy_scale = {cauchy}: expected a finite number >= 0 \
+                 (0: the plain least-squares plane fit)"
+            ));
+        }
         let positive = [
             ("data.batch_size", self.data.batch_size),
             ("data.plane_batch_size", self.data.plane_batch_size),
@@ -399,8 +406,41 @@ mod tests {
                 "{err}"
             );
         }
+        for cauchy in ["-0.05", "nan"] {
+            let bad: Vec<String> = good
+                .lines()
+                .map(|line| match line.starts_with("plane_fit_cauchy_scale") {
+                    true => format!("plane_fit_cauchy_scale = {cauchy}"),
+                    false => line.to_string(),
+                })
+                .collect();
+            let bad = bad.join("\n");
+            let err = TrainConfig::from_toml(&bad, Path::new("run.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("loss.plane_fit_cauchy_scale"), "{err}");
+        }
         let err = TrainConfig::preset("kity").unwrap_err().to_string();
         assert!(err.contains("kity") && err.contains("kitti"), "{err}");
+    }
+
+    #[test]
+    fn a_config_older_than_the_robust_fit_reads_as_the_plain_fit() {
+        let preset = TrainConfig::preset("tiny").unwrap();
+        assert_eq!(preset.loss.plane_fit_cauchy(), 0.05);
+        let older: Vec<&str> = PRESETS
+            .iter()
+            .find(|(name, _)| *name == "tiny")
+            .unwrap()
+            .1
+            .lines()
+            .filter(|line| !line.starts_with("plane_fit_cauchy_scale"))
+            .collect();
+        let older = TrainConfig::from_toml(&older.join("\n"), Path::new("config.toml")).unwrap();
+        assert_eq!(older.loss.plane_fit_cauchy_scale, None);
+        assert_eq!(older.loss.plane_fit_cauchy(), 0.0);
+        let back = TrainConfig::from_toml(&older.to_toml(), Path::new("x")).unwrap();
+        assert_eq!(back.loss.plane_fit_cauchy_scale, None);
     }
 
     #[test]

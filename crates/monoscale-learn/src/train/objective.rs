@@ -340,6 +340,7 @@ pub fn depth_pose_objective_timed(
                 depth_t.clone(),
                 inv_k.clone(),
                 &batch.camera_heights_m,
+                loss.plane_fit_cauchy(),
             );
             phase_done(
                 StepPhase::PlaneFit,
@@ -436,11 +437,13 @@ pub fn plane_objective(
             .detach(),
     ); // [B, 1, H, W], a constant
     let region = plane_region_prior(h, w, &device).expand([b, 1, h, w]);
+    // The paper's plain fit: the region is the road by assumption (no robust reweighting).
     let reference = fit_ground_plane(
         region,
         depth_m.clone(),
         batch.inv_k.clone(),
         &batch.camera_heights_m,
+        0.0,
     );
     let mask = plane.forward(batch.target_inputs.clone())?; // [B, 1, H, W]
     let terms = vec![

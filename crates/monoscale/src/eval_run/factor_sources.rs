@@ -3,9 +3,11 @@
 //!
 //! The factor `s = h_known / ĥ` is right when it equals the depth's own error on the road,
 //! exact / predicted. It can be wrong for two reasons, which the same reference fit
-//! (monoscale-geom's, weights `M^MASK_WEIGHT_POWER`, every pixel) tells apart by swapping one
+//! (monoscale-geom's, weights `M^MASK_WEIGHT_POWER`, every pixel, robust as the run's config
+//! says) tells apart by swapping one
 //! input at a time for the truth: the mask (fitted to the exact depth, a mask on the road alone
-//! gives exactly 1; raised sidewalks or kerbs in it move the plane), and the depth's shape
+//! gives exactly 1; raised sidewalks or kerbs in it move the plane, the less so for the robust
+//! fit), and the depth's shape
 //! (fitted on the exact road, a depth that is a scaled copy of the truth gives its road ratio;
 //! a road whose far part is too near tilts the plane and moves ĥ).
 
@@ -51,6 +53,7 @@ pub struct FactorSourcesAccumulator {
     intrinsics: Intrinsics,
     known_height_m: f64,
     max_depth_m: f64,
+    cauchy_scale: f64,
     frames: Vec<FrameSources>,
 }
 
@@ -71,12 +74,19 @@ pub struct FrameInputs<'a> {
 impl FactorSourcesAccumulator {
     /// An accumulator for frames seen through `intrinsics` by a camera `known_height_m`
     /// above the road, taking the depth ratios over pixels whose exact depth is in the scored
-    /// range `(0, max_depth_m]`.
-    pub fn new(intrinsics: Intrinsics, known_height_m: f64, max_depth_m: f64) -> Self {
+    /// range `(0, max_depth_m]`, with the plane fit's Cauchy scale `cauchy_scale` (the run's
+    /// `loss.plane_fit_cauchy_scale`; 0: the plain fit).
+    pub fn new(
+        intrinsics: Intrinsics,
+        known_height_m: f64,
+        max_depth_m: f64,
+        cauchy_scale: f64,
+    ) -> Self {
         Self {
             intrinsics,
             known_height_m,
             max_depth_m,
+            cauchy_scale,
             frames: Vec::new(),
         }
     }
@@ -123,7 +133,14 @@ impl FactorSourcesAccumulator {
             .collect();
         let road_weights: Vec<f64> = frame.road.iter().map(|&r| f64::from(u8::from(r))).collect();
         let factor = |depth: &[f32], weights: &[f64]| -> Option<f64> {
-            let fit = fit_plane_to_depth(depth, weights, frame.width, &self.intrinsics).ok()?;
+            let fit = fit_plane_to_depth(
+                depth,
+                weights,
+                frame.width,
+                &self.intrinsics,
+                self.cauchy_scale,
+            )
+            .ok()?;
             (fit.height_m.is_finite() && fit.height_m > 0.0)
                 .then(|| self.known_height_m / fit.height_m)
         };
@@ -206,7 +223,18 @@ mod tests {
     }
 
     fn sources(predicted: &[f32], mask: &[f32], exact: &[f32], road: &[bool]) -> FactorSources {
-        let mut acc = FactorSourcesAccumulator::new(intrinsics(), CAMERA_HEIGHT_M, 80.0);
+        sources_with(predicted, mask, exact, road, 0.0)
+    }
+
+    fn sources_with(
+        predicted: &[f32],
+        mask: &[f32],
+        exact: &[f32],
+        road: &[bool],
+        cauchy_scale: f64,
+    ) -> FactorSources {
+        let mut acc =
+            FactorSourcesAccumulator::new(intrinsics(), CAMERA_HEIGHT_M, 80.0, cauchy_scale);
         let frame = FrameInputs {
             predicted_depth_m: predicted,
             predicted_mask: mask,
@@ -252,9 +280,35 @@ mod tests {
     }
 
     #[test]
+    fn the_robust_fit_lets_a_strip_of_sidewalk_in_the_mask_move_the_factor_less() {
+        let (exact, road) = scene();
+        let predicted: Vec<f32> = exact.iter().map(|d| d / 2.0).collect();
+        // The road and a strip of sidewalk an eighth of the width on either side: a third of
+        // the mask. (A mask half road and half sidewalk, as above, has no majority to find.)
+        let mask: Vec<f32> = (0..H * W)
+            .map(|i| {
+                let (v, u) = (i / W, i % W);
+                let strip = (W / 8..7 * W / 8).contains(&u);
+                f32::from(u8::from(v as f64 > intrinsics().cy + 1.0 && strip))
+            })
+            .collect();
+        let plain = sources(&predicted, &mask, &exact, &road);
+        let robust = sources_with(&predicted, &mask, &exact, &road, 0.05);
+        assert!(
+            (plain.exact_depth_predicted_mask - 1.0).abs() > 0.01,
+            "{plain:?}"
+        );
+        assert!(
+            (robust.exact_depth_predicted_mask - 1.0).abs()
+                < 0.5 * (plain.exact_depth_predicted_mask - 1.0).abs(),
+            "robust {robust:?} against plain {plain:?}"
+        );
+    }
+
+    #[test]
     fn inputs_of_other_sizes_are_an_error_naming_the_frame() {
         let (exact, road) = scene();
-        let mut acc = FactorSourcesAccumulator::new(intrinsics(), CAMERA_HEIGHT_M, 80.0);
+        let mut acc = FactorSourcesAccumulator::new(intrinsics(), CAMERA_HEIGHT_M, 80.0, 0.0);
         let frame = FrameInputs {
             predicted_depth_m: &exact,
             predicted_mask: &[0.5; 3],

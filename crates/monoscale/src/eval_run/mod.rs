@@ -168,6 +168,7 @@ pub fn evaluate_model(
         seq.intrinsics,
         seq.camera_height_m,
         DepthOptions::default().max_depth_m,
+        f64::from(model.config.loss.plane_fit_cauchy()),
     );
     for start in (0..count).step_by(BATCH) {
         let positions: Vec<usize> = (start..(start + BATCH).min(count)).collect();
