@@ -16,8 +16,9 @@ const MIN_TOTAL_WEIGHT: f64 = 1e-9;
 /// coincident and the plane is not determined.
 const MIN_CONDITION: f64 = 1e-12;
 /// Refits of the robust plane fit after the plain one ([`fit_plane_robust`]): on the demo's
-/// test sequence the factor moves by less than 0.01 after the fifth (docs/training.md, "The
-/// robust plane fit").
+/// test sequence, with `c = 0.05`, the factor after the tenth differs from the fifth's by
+/// 0.002 on the exact depth and 0.011 on the predicted depth (docs/training.md, "The robust
+/// plane fit: an experiment").
 pub const ROBUST_ITERATIONS: usize = 5;
 
 /// A fitted plane `n̂ · p = h` in camera coordinates.

@@ -4,12 +4,11 @@
 //! The factor `s = h_known / ĥ` is right when it equals the depth's own error on the road,
 //! exact / predicted. It can be wrong for two reasons, which the same reference fit
 //! (monoscale-geom's, weights `M^MASK_WEIGHT_POWER`, every pixel, robust as the run's config
-//! says) tells apart by swapping one
-//! input at a time for the truth: the mask (fitted to the exact depth, a mask on the road alone
-//! gives exactly 1; raised sidewalks or kerbs in it move the plane, the less so for the robust
-//! fit), and the depth's shape
-//! (fitted on the exact road, a depth that is a scaled copy of the truth gives its road ratio;
-//! a road whose far part is too near tilts the plane and moves ĥ).
+//! says) tells apart by swapping one input at a time for the truth: the mask (fitted to the
+//! exact depth, a mask on the road alone gives exactly 1; raised sidewalks or kerbs in it move
+//! the plane, the robust fit less so), and the depth's shape (fitted on the exact road, a depth
+//! that is a scaled copy of the truth gives its road ratio; a road whose far part is too near
+//! tilts the plane and moves ĥ).
 
 use anyhow::bail;
 use monoscale_geom::{Intrinsics, MASK_WEIGHT_POWER, fit_plane_to_depth, median};
