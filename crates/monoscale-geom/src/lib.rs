@@ -29,8 +29,8 @@ pub use calib::{KittiCalib, parse_kitti_calib, read_kitti_calib};
 pub use error::GeomError;
 pub use intrinsics::Intrinsics;
 pub use plane::{
-    MASK_WEIGHT_POWER, PlaneFit, ROBUST_ITERATIONS, fit_plane_robust, fit_plane_to_depth,
-    fit_plane_weighted,
+    MASK_WEIGHT_POWER, PlaneFit, ROBUST_ITERATIONS, cauchy_weight, fit_plane_robust,
+    fit_plane_to_depth, fit_plane_weighted,
 };
 pub use rescale::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 pub use se3::{Pose, mirrored_horizontally, se3_exp, se3_log};

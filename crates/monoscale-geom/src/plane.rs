@@ -89,8 +89,21 @@ pub fn fit_plane_weighted(points: &[Point3<f64>], weights: &[f64]) -> Result<Pla
 
 /// The Cauchy weight `1 / (1 + (r / c)²)` of a point whose distance from the plane, relative
 /// to the plane's height, is `r = (n̂ · p − h) / h`: 1 on the plane, ½ at `r = c`; no point is
-/// ever dropped outright, so the fit stays smooth in the points.
-fn cauchy_weight(fit: &PlaneFit, point: &Point3<f64>, cauchy_scale: f64) -> f64 {
+/// ever dropped outright, so the fit stays smooth in the points. [`fit_plane_robust`] multiplies
+/// each point's weight by it, and a plane's evidence (how far its points lie from it) is judged
+/// with the same weights.
+///
+/// `cauchy_scale` is `c`. With `c <= 0`, a non-finite `c`, or a plane that is not in front of
+/// the camera (`h <= 0` or not finite) the weight is 1 (the plain fit's), so it is always a
+/// finite number in (0, 1] for a finite point.
+pub fn cauchy_weight(fit: &PlaneFit, point: &Point3<f64>, cauchy_scale: f64) -> f64 {
+    let judged = cauchy_scale.is_finite()
+        && cauchy_scale > 0.0
+        && fit.height_m.is_finite()
+        && fit.height_m > 0.0;
+    if !judged {
+        return 1.0;
+    }
     let relative = (fit.normal.dot(&point.coords) - fit.height_m) / fit.height_m;
     1.0 / (1.0 + (relative / cauchy_scale).powi(2))
 }
@@ -290,6 +303,33 @@ mod tests {
                 fit_plane_robust(&pts, &w, off).unwrap(),
                 plain,
                 "scale {off}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_cauchy_weight_halves_at_the_scale_and_is_one_where_it_cannot_be_judged() {
+        let level = PlaneFit {
+            normal: Vector3::y(),
+            height_m: 2.0,
+        };
+        // 0.1 m above a plane 2 m below the camera: r = -0.05, half weight at c = 0.05.
+        let raised = Point3::new(1.0, 1.9, 10.0);
+        assert_relative_eq!(cauchy_weight(&level, &raised, 0.05), 0.5, epsilon = 1e-12);
+        assert_relative_eq!(
+            cauchy_weight(&level, &Point3::new(-3.0, 2.0, 5.0), 0.05),
+            1.0,
+            epsilon = 1e-12
+        );
+        for scale in [0.0, -0.05, f64::NAN, f64::INFINITY] {
+            assert_eq!(cauchy_weight(&level, &raised, scale), 1.0, "scale {scale}");
+        }
+        for height_m in [0.0, -1.0, f64::NAN] {
+            let behind = PlaneFit { height_m, ..level };
+            assert_eq!(
+                cauchy_weight(&behind, &raised, 0.05),
+                1.0,
+                "height {height_m}"
             );
         }
     }

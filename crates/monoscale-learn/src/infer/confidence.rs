@@ -1,9 +1,10 @@
 //! How far one frame's scale factor can be trusted (beyond the paper, its future work): how
 //! much ground the plane net sees, how flat the ground it sees is, and whether that plane is
-//! where a road would be (under the camera, about level).
+//! where a road would be (under the camera, about level). The plane is the one the factor
+//! comes from: the run's fit, plain or robust (docs/architecture.md, "The robust plane fit").
 
 use monoscale_geom::nalgebra::{Point2, Vector3};
-use monoscale_geom::{Intrinsics, MASK_WEIGHT_POWER, fit_plane_weighted};
+use monoscale_geom::{Intrinsics, MASK_WEIGHT_POWER, cauchy_weight, fit_plane_robust};
 use serde::Serialize;
 
 /// Least share of the image (mask weight per pixel) the ground must cover.
@@ -19,8 +20,10 @@ pub struct ScaleConfidence {
     /// Mean mask value over the image: the share of it taken for ground.
     pub ground_fraction: f64,
     /// RMS of `n̂ · p − h` over the masked points, divided by `h`, for a full-resolution f64
-    /// fit with the training fit's weights `M³` (the training fit subsamples by 4, so its
-    /// height differs from [`Self::fitted_height_m`] by the subsampling).
+    /// fit with the run's weights: `M³`, times each point's Cauchy weight when the run fits
+    /// robustly, so points the fit sets aside (a sidewalk) count as little here as there
+    /// (the training fit subsamples by 4, so its height differs from
+    /// [`Self::fitted_height_m`] by the subsampling).
     pub relative_residual: f64,
     /// Angle between the fitted normal and the camera's `+y` (down) axis, degrees.
     pub tilt_deg: f64,
@@ -31,13 +34,15 @@ pub struct ScaleConfidence {
 }
 
 /// The confidence of the plane fit over `mask` (in [0, 1]) and `depth_m` (metres), both
-/// row-major `width` wide, seen through `intrinsics`. `None` when no plane can be fitted
-/// (too little ground, or points on a line): such a frame has no trustworthy factor.
+/// row-major `width` wide, seen through `intrinsics`, with the run's Cauchy scale
+/// (`LossConfig::plane_fit_cauchy`; 0 is the paper's plain fit). `None` when no plane can be
+/// fitted (too little ground, or points on a line): such a frame has no trustworthy factor.
 pub fn scale_confidence(
     depth_m: &[f32],
     mask: &[f32],
     width: usize,
     intrinsics: &Intrinsics,
+    cauchy_scale: f64,
 ) -> Option<ScaleConfidence> {
     if width == 0 || depth_m.len() != mask.len() || depth_m.is_empty() {
         return None;
@@ -52,16 +57,22 @@ pub fn scale_confidence(
         points.push(intrinsics.backproject(&pixel, f64::from(d)));
         weights.push(f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER));
     }
-    let fit = fit_plane_weighted(&points, &weights).ok()?;
+    let fit = fit_plane_robust(&points, &weights, cauchy_scale).ok()?;
     if !(fit.height_m.is_finite() && fit.height_m > 0.0) {
         return None;
     }
-    let total: f64 = weights.iter().sum();
-    let squared: f64 = points
-        .iter()
-        .zip(&weights)
-        .map(|(p, w)| w * (fit.normal.dot(&p.coords) - fit.height_m).powi(2))
-        .sum();
+    let (total, squared) =
+        points
+            .iter()
+            .zip(&weights)
+            .fold((0.0, 0.0), |(total, squared), (p, w)| {
+                let w = w * cauchy_weight(&fit, p, cauchy_scale);
+                let distance = fit.normal.dot(&p.coords) - fit.height_m;
+                (total + w, squared + w * distance * distance)
+            });
+    if total <= 0.0 {
+        return None;
+    }
     let relative_residual = (squared / total).sqrt() / fit.height_m;
     let cos = fit.normal.dot(&Vector3::y()).clamp(-1.0, 1.0);
     let tilt_deg = cos.acos().to_degrees();
@@ -109,7 +120,7 @@ mod tests {
         let lower: Vec<f32> = (0..w * hp)
             .map(|i| if i / w > 20 { 1.0 } else { 0.0 })
             .collect();
-        let c = scale_confidence(&depth, &lower, w, &k).unwrap();
+        let c = scale_confidence(&depth, &lower, w, &k, 0.0).unwrap();
         assert!((c.fitted_height_m - 1.7).abs() < 1e-6, "{c:?}");
         assert!(
             c.tilt_deg < 1e-3 && c.relative_residual < 1e-6 && c.trusted,
@@ -117,10 +128,10 @@ mod tests {
         );
         // A fronto-parallel wall 10 m ahead: a plane, but not below the camera.
         let wall = vec![10.0f32; w * hp];
-        let c = scale_confidence(&wall, &lower, w, &k).unwrap();
+        let c = scale_confidence(&wall, &lower, w, &k, 0.0).unwrap();
         assert!(c.tilt_deg > 80.0 && !c.trusted, "{c:?}");
         // No ground at all: no plane.
-        assert!(scale_confidence(&depth, &vec![0.0; w * hp], w, &k).is_none());
+        assert!(scale_confidence(&depth, &vec![0.0; w * hp], w, &k, 0.0).is_none());
         // A sliver of ground is not enough to trust.
         let sliver: Vec<f32> = (0..w * hp)
             .map(|i| {
@@ -131,7 +142,58 @@ mod tests {
                 }
             })
             .collect();
-        let c = scale_confidence(&depth, &sliver, w, &k);
+        let c = scale_confidence(&depth, &sliver, w, &k, 0.0);
         assert!(c.is_none_or(|c| !c.trusted), "{c:?}");
+    }
+
+    #[test]
+    fn a_robust_run_judges_the_plane_its_factor_comes_from() {
+        let k = Intrinsics::new(100.0, 100.0, 32.0, 16.0).unwrap();
+        let (w, hp) = (64, 32);
+        // The road 1.7 m below the camera, and the left 16 columns a sidewalk 0.15 m above
+        // it, all under the mask.
+        let mut depth = road(w, hp, &k, 1.7);
+        let sidewalk = road(w, hp, &k, 1.55);
+        for i in (0..w * hp).filter(|i| i % w < 16) {
+            depth[i] = sidewalk[i];
+        }
+        let lower: Vec<f32> = (0..w * hp)
+            .map(|i| if i / w > 20 { 1.0 } else { 0.0 })
+            .collect();
+        let plain = scale_confidence(&depth, &lower, w, &k, 0.0).unwrap();
+        let robust = scale_confidence(&depth, &lower, w, &k, 0.05).unwrap();
+        // Each is the fit its factor comes from, at full resolution.
+        let weights: Vec<f64> = lower.iter().map(|&m| f64::from(m)).collect();
+        for (confidence, scale) in [(plain, 0.0), (robust, 0.05)] {
+            let fit = monoscale_geom::fit_plane_to_depth(&depth, &weights, w, &k, scale).unwrap();
+            assert!(
+                (confidence.fitted_height_m - fit.height_m).abs() < 1e-9,
+                "{confidence:?} {fit:?}"
+            );
+        }
+        // The robust plane lies nearer the road, and nearer level.
+        assert!(
+            (robust.fitted_height_m - 1.7).abs() < (plain.fitted_height_m - 1.7).abs(),
+            "robust {robust:?} plain {plain:?}"
+        );
+        assert!(
+            robust.tilt_deg < plain.tilt_deg,
+            "robust {robust:?} plain {plain:?}"
+        );
+        // Its residual weighs the sidewalk it sets aside by the Cauchy weights: less than the
+        // mask weights alone give about the same plane.
+        let fit = monoscale_geom::fit_plane_to_depth(&depth, &weights, w, &k, 0.05).unwrap();
+        let (mut total, mut squared) = (0.0, 0.0);
+        for (i, (&d, &m)) in depth.iter().zip(&weights).enumerate() {
+            let pixel = Point2::new((i % w) as f64, (i / w) as f64);
+            let p = k.backproject(&pixel, f64::from(d));
+            total += m;
+            squared += m * (fit.normal.dot(&p.coords) - fit.height_m).powi(2);
+        }
+        let mask_weighted = (squared / total).sqrt() / fit.height_m;
+        assert!(
+            robust.relative_residual < mask_weighted,
+            "robust {robust:?}, mask-weighted residual {mask_weighted}"
+        );
     }
 }

@@ -290,6 +290,7 @@ fn predict_frames(
     extras: Extras,
 ) -> anyhow::Result<Vec<FrameScale>> {
     let (_, w) = model.size();
+    let cauchy_scale = f64::from(model.config.loss.plane_fit_cauchy());
     let images: Vec<ImageF32> = frames.iter().map(|f| ImageF32::from_rgb8(&f.rgb)).collect();
     let refs: Vec<&ImageF32> = images.iter().collect();
     let predictions = model.predict(&refs, intrinsics, camera_height_m)?;
@@ -310,7 +311,7 @@ fn predict_frames(
             let confidence: Option<ScaleConfidence> = p
                 .plane_mask
                 .as_deref()
-                .and_then(|mask| scale_confidence(&p.depth_m, mask, w, intrinsics));
+                .and_then(|mask| scale_confidence(&p.depth_m, mask, w, intrinsics, cauchy_scale));
             Ok(FrameScale {
                 frame: frame.index,
                 file: frame.name.clone(),
