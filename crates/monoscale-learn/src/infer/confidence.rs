@@ -164,8 +164,10 @@ mod tests {
         let robust = scale_confidence(&depth, &lower, w, &k, 0.05).unwrap();
         // Each is the fit its factor comes from, at full resolution.
         let weights: Vec<f64> = lower.iter().map(|&m| f64::from(m)).collect();
-        for (confidence, scale) in [(plain, 0.0), (robust, 0.05)] {
-            let fit = monoscale_geom::fit_plane_to_depth(&depth, &weights, w, &k, scale).unwrap();
+        let fit_with =
+            |scale| monoscale_geom::fit_plane_to_depth(&depth, &weights, w, &k, scale).unwrap();
+        let robust_fit = fit_with(0.05);
+        for (confidence, fit) in [(plain, fit_with(0.0)), (robust, robust_fit)] {
             assert!(
                 (confidence.fitted_height_m - fit.height_m).abs() < 1e-9,
                 "{confidence:?} {fit:?}"
@@ -182,7 +184,7 @@ mod tests {
         );
         // Its residual weighs the sidewalk it sets aside by the Cauchy weights: less than the
         // mask weights alone give about the same plane.
-        let fit = monoscale_geom::fit_plane_to_depth(&depth, &weights, w, &k, 0.05).unwrap();
+        let fit = robust_fit;
         let (mut total, mut squared) = (0.0, 0.0);
         for (i, (&d, &m)) in depth.iter().zip(&weights).enumerate() {
             let pixel = Point2::new((i % w) as f64, (i / w) as f64);
