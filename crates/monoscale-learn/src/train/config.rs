@@ -40,8 +40,14 @@ pub struct ModelConfig {
     pub height: usize,
     /// Training image width, pixels (a multiple of 32, at least 64).
     pub width: usize,
-    /// Channel multiplier of the depth and plane nets' ResNet18 encoders (1.0: the paper's).
+    /// Channel multiplier of the depth net's ResNet18 encoder, and of the plane net's unless
+    /// [`ModelConfig::plane_width_multiplier`] is set (1.0: the paper's).
     pub encoder_width_multiplier: f64,
+    /// Channel multiplier of the plane net's encoder, when it differs from the depth net's;
+    /// absent (as in every config older than the key): the depth net's. Read it through
+    /// [`ModelConfig::plane_width`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plane_width_multiplier: Option<f64>,
     /// Channel multiplier of the egomotion net (1.0: the paper's 16 .. 256).
     pub egomotion_width_multiplier: f64,
     /// GroupNorm groups in the egomotion net.
@@ -58,6 +64,13 @@ pub struct ModelConfig {
 }
 
 impl ModelConfig {
+    /// The plane net's encoder width: [`ModelConfig::plane_width_multiplier`], or the depth
+    /// net's [`ModelConfig::encoder_width_multiplier`] when it is absent.
+    pub fn plane_width(&self) -> f64 {
+        self.plane_width_multiplier
+            .unwrap_or(self.encoder_width_multiplier)
+    }
+
     /// The first setting, other than the image size, in which `self` and `other` differ, as
     /// `(key, self's value, other's value)`: weights trained under one of these settings mean
     /// something else under another (a depth range, an output scale, a width), so a stage
@@ -256,6 +269,14 @@ impl TrainConfig {
                  (full resolution down to 1/8)"
             ));
         }
+        if let Some(width) = self.model.plane_width_multiplier
+            && !(width.is_finite() && width > 0.0)
+        {
+            return Err(format!(
+                "model.plane_width_multiplier = {width}: expected a finite number > 0 (absent: \
+                 the depth net's encoder_width_multiplier)"
+            ));
+        }
         let cauchy = self.loss.plane_fit_cauchy();
         if !(cauchy.is_finite() && cauchy >= 0.0) {
             return Err(format!(
@@ -303,10 +324,10 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// The encoder config of the depth and plane nets.
-    fn encoder(&self) -> ResNet18EncoderConfig {
+    /// The ResNet18 encoder config of the depth and plane nets, `width_multiplier` wide.
+    fn encoder(&self, width_multiplier: f64) -> ResNet18EncoderConfig {
         ResNet18EncoderConfig::new()
-            .with_width_multiplier(self.model.encoder_width_multiplier)
+            .with_width_multiplier(width_multiplier)
             .with_image_height(self.model.height)
             .with_image_width(self.model.width)
     }
@@ -314,7 +335,7 @@ impl TrainConfig {
     /// The depth net this config trains.
     pub fn depth_net(&self) -> DepthNetConfig {
         DepthNetConfig::new()
-            .with_encoder(self.encoder())
+            .with_encoder(self.encoder(self.model.encoder_width_multiplier))
             .with_decoder(
                 DepthDecoderConfig::new()
                     .with_min_depth_m(self.model.min_depth_m)
@@ -325,7 +346,7 @@ impl TrainConfig {
     /// The plane net this config trains.
     pub fn plane_net(&self) -> PlaneNetConfig {
         PlaneNetConfig::new()
-            .with_encoder(self.encoder())
+            .with_encoder(self.encoder(self.model.plane_width()))
             .with_decoder(PlaneDecoderConfig::new())
     }
 
@@ -441,6 +462,24 @@ mod tests {
         assert_eq!(older.loss.plane_fit_cauchy(), 0.0);
         let back = TrainConfig::from_toml(&older.to_toml(), Path::new("x")).unwrap();
         assert_eq!(back.loss.plane_fit_cauchy_scale, None);
+    }
+
+    #[test]
+    fn the_plane_net_takes_the_depth_nets_width_unless_its_own_is_set() {
+        let mut config = TrainConfig::preset("tiny").unwrap();
+        let depth_width = config.model.encoder_width_multiplier;
+        assert_eq!(config.model.plane_width_multiplier, None);
+        assert_eq!(config.plane_net().encoder.width_multiplier, depth_width);
+        assert!(!config.to_toml().contains("plane_width_multiplier"));
+        config.model.plane_width_multiplier = Some(2.0 * depth_width);
+        let back = TrainConfig::from_toml(&config.to_toml(), Path::new("x")).unwrap();
+        assert_eq!(back.plane_net().encoder.width_multiplier, 2.0 * depth_width);
+        assert_eq!(back.depth_net().encoder.width_multiplier, depth_width);
+        for bad in [0.0, -1.0, f64::NAN] {
+            config.model.plane_width_multiplier = Some(bad);
+            let err = config.validate().unwrap_err();
+            assert!(err.contains("model.plane_width_multiplier"), "{err}");
+        }
     }
 
     #[test]
