@@ -20,6 +20,7 @@ pub use egomotion::{
 };
 pub use error::NetError;
 pub use imagenet::load_imagenet_weights;
+pub(crate) use input::check_width_multiplier;
 pub use input::{IMAGE_MEAN, IMAGE_STD, normalize_image, stack_egomotion_input};
 pub use params::trainable_param_count;
 pub use plane::{PlaneDecoder, PlaneDecoderConfig, PlaneNet, PlaneNetConfig};

@@ -15,7 +15,7 @@ use super::TrainError;
 use crate::losses::LossConfig;
 use crate::nets::{
     DepthDecoderConfig, DepthNetConfig, EgomotionNetConfig, PlaneDecoderConfig, PlaneNetConfig,
-    ResNet18EncoderConfig,
+    ResNet18EncoderConfig, check_width_multiplier,
 };
 
 /// The checked-in presets: `(name, TOML text)`.
@@ -269,13 +269,17 @@ impl TrainConfig {
                  (full resolution down to 1/8)"
             ));
         }
-        if let Some(width) = self.model.plane_width_multiplier
-            && !(width.is_finite() && width > 0.0)
-        {
-            return Err(format!(
-                "model.plane_width_multiplier = {width}: expected a finite number > 0 (absent: \
-                 the depth net's encoder_width_multiplier)"
-            ));
+        // The nets check their widths too, but name their own fields; here the error names the
+        // config key (the plane net's width is the depth net's when its key is absent).
+        for (key, width) in [
+            ("model.encoder_width_multiplier", m.encoder_width_multiplier),
+            ("model.plane_width_multiplier", m.plane_width()),
+            (
+                "model.egomotion_width_multiplier",
+                m.egomotion_width_multiplier,
+            ),
+        ] {
+            check_width_multiplier(key, width).map_err(|e| e.to_string())?;
         }
         let cauchy = self.loss.plane_fit_cauchy();
         if !(cauchy.is_finite() && cauchy >= 0.0) {
