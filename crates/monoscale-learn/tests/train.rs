@@ -323,8 +323,9 @@ fn scale_terms_pull_the_scale_factor_toward_one() {
 }
 
 /// Stage 3 from a fresh stage-1 run on `world` with the scale term `scale` at `weight` (set
-/// by `set_weight`) and at 0 (which still logs it): the term's mean over the last 3
-/// iterations of each run.
+/// by `set_weight`) and at 0 (which still logs it): the term's mean over each run's last
+/// epoch. Both runs draw the same batches (same seed), and a whole epoch's mean quiets the
+/// batch-to-batch spread of two-sample batches, which the last 3 iterations alone do not.
 fn scale_term_with_and_without(
     dir: &Path,
     world: &Path,
@@ -333,8 +334,9 @@ fn scale_term_with_and_without(
     weight: f32,
     set_weight: fn(&mut TrainConfig, f32),
 ) -> (f64, f64) {
+    const ITERATIONS_PER_EPOCH: usize = 11;
     let mut config = tiny();
-    config.schedule.max_iterations_per_epoch = 11;
+    config.schedule.max_iterations_per_epoch = ITERATIONS_PER_EPOCH;
     let stage1 = dir.join("stage1");
     train(options(Stage::DepthPose, world, &stage1, config.clone()));
     config.optim.lr_depth = 2e-3;
@@ -351,7 +353,8 @@ fn scale_term_with_and_without(
         let rows = read_iteration_rows(&out.join("metrics.jsonl")).unwrap();
         assert!(rows.iter().all(|r| !r.terms.contains_key("depth_scaling")));
         let values: Vec<f64> = rows.iter().map(|r| r.terms[term]).collect();
-        values[values.len() - 3..].iter().sum::<f64>() / 3.0
+        let last_epoch = &values[values.len() - ITERATIONS_PER_EPOCH..];
+        last_epoch.iter().sum::<f64>() / ITERATIONS_PER_EPOCH as f64
     };
     (final_term(weight, "weighted"), final_term(0.0, "control"))
 }

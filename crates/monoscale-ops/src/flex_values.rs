@@ -1,5 +1,5 @@
 //! The `f32` values of Flex tensors for the crate's own CPU kernels (`conv`, `pool`, `norm`,
-//! `upsample`, `optim`), and Flex tensors built from the kernels' outputs.
+//! `upsample`, `box_mean`, `optim`), and Flex tensors built from the kernels' outputs.
 
 use burn::tensor::TensorData;
 use burn_flex::FlexTensor;

@@ -1,5 +1,5 @@
 //! `simd_kernel!`: run-time instruction-set dispatch for the crate's own CPU kernels' loops
-//! (`conv`, `pool`, `norm`, `upsample`, `optim`).
+//! (`conv`, `pool`, `norm`, `upsample`, `box_mean`, `optim`).
 
 /// Compiles a loop-heavy kernel function once per instruction set besides the portable
 /// baseline (AVX-512 and AVX2 + FMA on x86-64, NEON on AArch64) and calls the widest one the

@@ -2,8 +2,7 @@
 //! views, and monodepth2-style auto-masking.
 
 use burn::tensor::Tensor;
-use burn::tensor::module::avg_pool2d;
-use burn::tensor::ops::{AvgPoolOptions, PadMode};
+use monoscale_ops::box_mean::box_mean_3x3_reflect;
 
 use super::masked_mean;
 
@@ -16,23 +15,17 @@ const SSIM_C2: f32 = 0.03 * 0.03;
 /// the per-pixel minimum.
 pub const INVALID_ERROR: f32 = 10.0;
 
-/// 3×3 mean with reflection padding, keeping `[B, C, H, W]`.
-fn local_mean(x: Tensor<4>) -> Tensor<4> {
-    let padded = x.pad((1, 1, 1, 1), PadMode::Reflect);
-    avg_pool2d(padded, AvgPoolOptions::new([3, 3]).with_stride([1, 1]))
-}
-
 /// SSIM dissimilarity `(1 - SSIM(a, b)) / 2` clamped to [0, 1], SSIM over 3×3 windows
 /// (reflection padded) with `C1 = 0.01²`, `C2 = 0.03²`.
 ///
 /// # Shapes
 /// `a`, `b` `[B, C, H, W]`; returns `[B, C, H, W]`.
 pub fn ssim_dissimilarity(a: Tensor<4>, b: Tensor<4>) -> Tensor<4> {
-    let mu_a = local_mean(a.clone());
-    let mu_b = local_mean(b.clone());
-    let sigma_a = local_mean(a.clone() * a.clone()) - mu_a.clone() * mu_a.clone();
-    let sigma_b = local_mean(b.clone() * b.clone()) - mu_b.clone() * mu_b.clone();
-    let sigma_ab = local_mean(a * b) - mu_a.clone() * mu_b.clone();
+    let mu_a = box_mean_3x3_reflect(a.clone());
+    let mu_b = box_mean_3x3_reflect(b.clone());
+    let sigma_a = box_mean_3x3_reflect(a.clone() * a.clone()) - mu_a.clone() * mu_a.clone();
+    let sigma_b = box_mean_3x3_reflect(b.clone() * b.clone()) - mu_b.clone() * mu_b.clone();
+    let sigma_ab = box_mean_3x3_reflect(a * b) - mu_a.clone() * mu_b.clone();
     let numerator = (mu_a.clone() * mu_b.clone())
         .mul_scalar(2.0)
         .add_scalar(SSIM_C1)
