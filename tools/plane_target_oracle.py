@@ -13,13 +13,16 @@ depth). The script prints, for the predicted and for the exact depth:
   the sidewalks (pixels whose exact `q` is within 0.03 of the sidewalk's height), and the
   share of each inside a row-relative band `|q / q90(row) - 1| < 0.05`, where `q90` is the
   row's 90th percentile of `q` over pixels below the horizon (the road is the farthest surface
-  along a downward ray).
+  along a downward ray);
+- what the plane net's mask (OUT/mask, `> 0.5`) gets wrong: per band of rows its precision and
+  recall against the exact road, and where its false positives lie (sidewalks, other surfaces
+  near the road's height, the rest).
 
     monoscale infer --run RUN --input WORLD/sequences/04 --out OUT --npy
     python tools/plane_target_oracle.py --world WORLD --sequence 04 --infer OUT
 
 Reads WORLD/world.toml ([intrinsics], depth_png_scale), WORLD/depth/NN/*.png,
-WORLD/ground/NN/*.png and OUT/npy/*.npy. Needs numpy and Pillow.
+WORLD/ground/NN/*.png, OUT/npy/*.npy and OUT/mask/*.png. Needs numpy and Pillow.
 """
 
 import argparse
@@ -38,6 +41,11 @@ SIDEWALK_TOLERANCE = 0.03
 BELOW_HORIZON_Q = 0.2
 # Depth given to the sky (exact depth 0) so that its q is far from the plane.
 SKY_DEPTH_M = 1e3
+# infer writes the mask as 8-bit grey, 255 for 1; this byte is the first above 0.5.
+MASK_BYTE_ABOVE_HALF = 128
+# A false positive whose exact q is above this (and not a sidewalk) is near the road's height:
+# kerbs and the bottoms of cars.
+NEAR_ROAD_Q = 0.7
 
 
 def reference_q(depth, fx, fy, cx, cy):
@@ -68,8 +76,13 @@ def main():
     files = sorted((args.infer / "npy").glob("*.npy"))[:: args.step]
     if not files:
         raise SystemExit(f"{args.infer / 'npy'}: no .npy depth maps (run infer with --npy)")
+    missing = [path.stem for path in files if not (args.infer / "mask" / f"{path.stem}.png").is_file()]
+    if missing:
+        raise SystemExit(f"{args.infer / 'mask'}: no mask for frames {', '.join(missing[:5])} "
+                         "(an infer output of a run with a plane net holds one per frame)")
     iou = {}
     rows = {}
+    mask_rows = {}
     for path in files:
         road = np.array(Image.open(args.world / "ground" / args.sequence / f"{path.stem}.png")) > 0
         exact = np.array(Image.open(args.world / "depth" / args.sequence / f"{path.stem}.png"))
@@ -77,6 +90,15 @@ def main():
         exact_q = reference_q(np.where(exact > 0, exact, SKY_DEPTH_M), k["fx"], k["fy"], k["cx"], k["cy"])
         sidewalk = ~road & (np.abs(exact_q - SIDEWALK_Q) < SIDEWALK_TOLERANCE)
         predicted_q = reference_q(np.load(path).astype(np.float64), k["fx"], k["fy"], k["cx"], k["cy"])
+        mask = np.array(Image.open(args.infer / "mask" / f"{path.stem}.png")) >= MASK_BYTE_ABOVE_HALF
+        false_positive = mask & ~road
+        near_road = false_positive & ~sidewalk & (exact_q > NEAR_ROAD_Q) & (exact > 0)
+        for band in [*ROW_BANDS, (0, None)]:
+            r = slice(*band)
+            tally = mask_rows.setdefault(band, np.zeros(7, np.int64))
+            tally += [(mask & road)[r].sum(), false_positive[r].sum(), (~mask & road)[r].sum(),
+                      (false_positive & sidewalk)[r].sum(), near_road[r].sum(), road[r].sum(),
+                      sidewalk[r].sum()]
         for name, q in [("predicted", predicted_q), ("exact", exact_q)]:
             picks = {f"|q - 1| < {b}": np.abs(q - 1) < b for b in BANDS}
             oracle = np.zeros_like(road)
@@ -116,6 +138,15 @@ def main():
                          if values.size else "none")
             shares.append(f"{inside / max(total, 1):.2f}")
         print(f"| {band[0]}-{band[1] - 1} | {cells[0]} | {cells[1]} | {' / '.join(shares)} |")
+    print("\n| rows | road pixels | mask precision | mask recall | sidewalk in the mask "
+          "| false positives: sidewalk / near the road's height / other |\n|---|---|---|---|---|---|")
+    for band, (tp, fp, fn, side, near, road_px, side_px) in mask_rows.items():
+        label = "all" if band[1] is None else f"{band[0]}-{band[1] - 1}"
+        print(f"| {label} | {road_px} | {tp / max(tp + fp, 1):.3f} | {tp / max(tp + fn, 1):.3f} "
+              f"| {side / max(side_px, 1):.2f} | {side} / {near} / {fp - side - near} |")
+    tp, fp, fn, side = mask_rows[(0, None)][:4]
+    print(f"\nmask IoU {tp / max(tp + fp + fn, 1):.3f}; with no sidewalk in it "
+          f"{tp / max(tp + fp - side + fn, 1):.3f}")
 
 
 if __name__ == "__main__":
