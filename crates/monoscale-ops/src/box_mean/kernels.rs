@@ -5,6 +5,7 @@
 //! burn's and PyTorch's `reflect` padding), so every side needs at least 2 pixels.
 
 use crate::scratch::Scratch;
+use crate::window::reflect;
 use crate::zeros::filled_in_chunks;
 
 /// Planes (batch × channels) and each plane's height and width (both at least 2).
@@ -25,17 +26,6 @@ impl BoxShape {
 /// `1 / 9`: the mean of a 3x3 window.
 const NINTH: f32 = 1.0 / 9.0;
 
-/// The mirror of `i` inside `0..n` for `i` one step outside it (`-1` → `1`, `n` → `n - 2`).
-fn reflect(i: isize, n: usize) -> usize {
-    if i < 0 {
-        1
-    } else if i as usize >= n {
-        n - 2
-    } else {
-        i as usize
-    }
-}
-
 /// `out[y, x]` is the mean of `x[y + a, x + b]` over `a, b ∈ {-1, 0, 1}`, reflected at the
 /// edges, for every plane; `x` and the result are `[planes, h, w]`.
 pub fn box_mean_forward(shape: BoxShape, x: &[f32]) -> Vec<f32> {
@@ -50,7 +40,8 @@ pub fn box_mean_forward(shape: BoxShape, x: &[f32]) -> Vec<f32> {
         }
         for (y, out) in out.chunks_exact_mut(w).enumerate() {
             let row = |r: usize| &row_sums[r * w..][..w];
-            let (up, down) = (reflect(y as isize - 1, h), reflect(y as isize + 1, h));
+            // Rows y - 1 and y + 1 are rows y and y + 2 of the map padded by 1.
+            let (up, down) = (reflect(y, 1, h), reflect(y + 2, 1, h));
             add3_scaled(row(up), row(y), row(down), NINTH, out);
         }
     })
@@ -69,7 +60,7 @@ pub fn box_mean_backward(shape: BoxShape, grad: &[f32]) -> Vec<f32> {
         let column_grads = scratch.slice(plane);
         column_grads.fill(0.0);
         for (y, grad_row) in grad.chunks_exact(w).enumerate() {
-            for r in [reflect(y as isize - 1, h), y, reflect(y as isize + 1, h)] {
+            for r in [reflect(y, 1, h), y, reflect(y + 2, 1, h)] {
                 add_assign(grad_row, &mut column_grads[r * w..][..w]);
             }
         }

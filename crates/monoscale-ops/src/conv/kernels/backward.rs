@@ -4,6 +4,7 @@
 
 use crate::activation::Activation;
 use crate::scratch::Scratch;
+use crate::window::reflect;
 use crate::zeros::zeros;
 
 use super::super::dispatch::{
@@ -14,7 +15,7 @@ use super::forward::conv2d_forward;
 use super::gemm::{Mat, SharedMut, matmul};
 use super::geometry::{
     Band, Border, ConvGeometry, check_lengths, for_each_band_chunk, input_row, map_band_chunks,
-    reflect, split_col_row, sum_vectors, valid_columns,
+    split_col_row, sum_vectors, valid_columns,
 };
 use super::im2col::{for_each_gathered_row, im2col};
 use super::winograd;

@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use crate::window::inside_outputs;
+use crate::window::{inside_outputs, reflect};
 
 /// Largest im2col matrix of one forward band in `f32`s (4 MiB; [`ConvGeometry::forward_bands`]):
 /// few large bands pack the weight once per band (docs/performance.md, "Kernel thresholds").
@@ -248,19 +248,6 @@ pub(super) fn fill_border_columns(geo: &ConvGeometry, row: &mut [f32]) {
             }
             row[mirrored.end..].fill(0.0);
         }
-    }
-}
-
-/// Index into a side of `len` of position `padded` in the reflection-padded side (`pad` extra
-/// on each end, `pad < len`): −1 → 1, len → len − 2.
-#[inline]
-pub(super) fn reflect(padded: usize, pad: usize, len: usize) -> usize {
-    if padded < pad {
-        pad - padded
-    } else if padded - pad < len {
-        padded - pad
-    } else {
-        2 * (len - 1) - (padded - pad)
     }
 }
 
