@@ -15,9 +15,17 @@ use rayon::prelude::*;
 /// share a feature map between the threads.
 const CHUNK: usize = 64 * 1024;
 
+/// Whether work over `len` values is too little for the thread pool. A parallel call from a
+/// thread outside the pool hands its job to a pool thread and sleeps until it is done: the
+/// wake-ups cost tens of microseconds, more than the work on the egomotion net's last
+/// feature maps (256 channels of 6x20 down to 2x5) takes on one thread.
+pub(crate) fn is_small(len: usize) -> bool {
+    len <= CHUNK
+}
+
 /// `len` zeros (`T::default()`, zero for the numeric types), cleared in parallel chunks.
 pub(crate) fn zeros<T: Copy + Default + Send>(len: usize) -> Vec<T> {
-    if len <= CHUNK {
+    if is_small(len) {
         return vec![T::default(); len];
     }
     let mut values = Vec::with_capacity(len);
@@ -30,23 +38,33 @@ pub(crate) fn zeros<T: Copy + Default + Send>(len: usize) -> Vec<T> {
 }
 
 /// `len` values written chunk by chunk on the thread pool: chunk `i` (`chunk` values, the last
-/// one shorter) is zeroed and handed to `fill(i, chunk)` in the same task.
+/// one shorter) is zeroed and handed to `fill(i, chunk)` in the same task. Up to [`CHUNK`]
+/// values in all stay on the calling thread ([`is_small`]).
 pub(crate) fn filled_in_chunks<T: Copy + Default + Send>(
     len: usize,
     chunk: usize,
     fill: impl Fn(usize, &mut [T]) + Sync + Send,
 ) -> Vec<T> {
     let mut values = Vec::with_capacity(len);
-    values.spare_capacity_mut()[..len]
-        .par_chunks_mut(chunk.max(1))
-        .enumerate()
-        .for_each(|(i, part)| {
-            part.fill(MaybeUninit::new(T::default()));
-            // SAFETY: every element of `part` was initialised just above, and
-            // `MaybeUninit<T>` has the layout of `T`.
-            let part = unsafe { &mut *(std::ptr::from_mut(part) as *mut [T]) };
-            fill(i, part);
-        });
+    let fill_one = |(i, part): (usize, &mut [MaybeUninit<T>])| {
+        part.fill(MaybeUninit::new(T::default()));
+        // SAFETY: every element of `part` was initialised just above, and
+        // `MaybeUninit<T>` has the layout of `T`.
+        let part = unsafe { &mut *(std::ptr::from_mut(part) as *mut [T]) };
+        fill(i, part);
+    };
+    let spare = &mut values.spare_capacity_mut()[..len];
+    if is_small(len) {
+        spare
+            .chunks_mut(chunk.max(1))
+            .enumerate()
+            .for_each(fill_one);
+    } else {
+        spare
+            .par_chunks_mut(chunk.max(1))
+            .enumerate()
+            .for_each(fill_one);
+    }
     // SAFETY: the chunks cover the first `len` elements, all initialised above.
     unsafe { values.set_len(len) };
     values
@@ -69,7 +87,13 @@ mod tests {
 
     #[test]
     fn every_chunk_is_zeroed_and_handed_over_once_with_its_index() {
-        for (len, chunk) in [(0, 4), (1, 4), (10, 4), (12, 4), (7, 0)] {
+        // The first five stay on the calling thread, the last two go to the pool.
+        let pooled = [(3 * CHUNK + 5, 1000), (CHUNK + 1, CHUNK)];
+        assert!(pooled.iter().all(|&(len, _)| !is_small(len)));
+        for (len, chunk) in [(0, 4), (1, 4), (10, 4), (12, 4), (7, 0)]
+            .into_iter()
+            .chain(pooled)
+        {
             let values: Vec<u32> = filled_in_chunks(len, chunk, |i, part| {
                 assert!(part.iter().all(|&v| v == 0), "chunk {i} not zeroed");
                 for v in part.iter_mut() {

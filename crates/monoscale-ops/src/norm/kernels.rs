@@ -11,7 +11,7 @@
 
 use rayon::prelude::*;
 
-use crate::zeros::filled_in_chunks;
+use crate::zeros::{filled_in_chunks, is_small};
 
 use crate::activation::Activation;
 
@@ -314,14 +314,16 @@ pub fn group_norm_forward(
 ) -> (Vec<f32>, BatchStatistics) {
     let block = shape.channels / groups * shape.plane; // one image's group, contiguous
     let count = block.max(1) as f64;
-    let (mean, variance): (Vec<f32>, Vec<f32>) = x
-        .par_chunks(block.max(1))
-        .map(|values| {
-            let mean = sum_shifted(values, 0.0, 1) / count;
-            let squares = sum_shifted(values, mean as f32, 2);
-            (mean as f32, (squares / count) as f32)
-        })
-        .unzip();
+    let group_statistics = |values: &[f32]| {
+        let mean = sum_shifted(values, 0.0, 1) / count;
+        let squares = sum_shifted(values, mean as f32, 2);
+        (mean as f32, (squares / count) as f32)
+    };
+    let (mean, variance): (Vec<f32>, Vec<f32>) = if is_small(x.len()) {
+        x.chunks(block.max(1)).map(group_statistics).unzip()
+    } else {
+        x.par_chunks(block.max(1)).map(group_statistics).unzip()
+    };
     let stats = BatchStatistics { mean, variance };
     let relu = activation == Activation::Relu;
     let plane = shape.plane.max(1);

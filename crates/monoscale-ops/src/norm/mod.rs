@@ -137,7 +137,7 @@ mod tests {
 
     /// Output, the gradients of x, γ and β, and the running statistics after the step equal
     /// burn's `BatchNorm` (+ ReLU) on Flex through autodiff, with and without the ReLU, for a
-    /// batch of 3 and of 1, with γ and β away from their initial 1 and 0.
+    /// batch of 3 and of 1, small and large, with γ and β away from their initial 1 and 0.
     #[test]
     fn fused_training_batch_norm_equals_burns() {
         let device = Device::flex().autodiff();
@@ -145,6 +145,8 @@ mod tests {
             ([3, 4, 5, 7], Activation::Relu),
             ([3, 4, 5, 7], Activation::Identity),
             ([1, 6, 8, 9], Activation::Relu),
+            // Over 64K values: the normalisation runs on the thread pool.
+            ([2, 4, 96, 100], Activation::Relu),
         ] {
             let channels = shape[1];
             let random =
@@ -194,7 +196,8 @@ mod tests {
     }
 
     /// Output and the gradients of x, γ and β equal burn's `GroupNorm` (+ ReLU) on Flex
-    /// through autodiff, with and without the ReLU, for 1 and several channels per group;
+    /// through autodiff, with and without the ReLU, for 1 and several channels per group,
+    /// small and large;
     /// and on plain Flex (inference) the output equals burn's too.
     #[test]
     fn fused_group_norm_equals_burns() {
@@ -203,6 +206,8 @@ mod tests {
             ([2, 8, 5, 7], 4, Activation::Relu),
             ([2, 8, 5, 7], 4, Activation::Identity),
             ([3, 6, 4, 3], 6, Activation::Relu),
+            // Over 64K values: statistics and normalisation run on the thread pool.
+            ([2, 8, 64, 72], 4, Activation::Relu),
         ] {
             let channels = shape[1];
             let mut gn = GroupNormConfig::new(groups, channels).init(&device);
