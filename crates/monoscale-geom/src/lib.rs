@@ -30,7 +30,7 @@ pub use error::GeomError;
 pub use intrinsics::Intrinsics;
 pub use plane::{
     MASK_WEIGHT_POWER, PlaneFit, ROBUST_ITERATIONS, cauchy_weight, fit_plane_robust,
-    fit_plane_to_depth, fit_plane_weighted,
+    fit_plane_to_depth, fit_plane_weighted, weighted_points,
 };
 pub use rescale::{DnetParams, RansacParams, dnet_camera_height, ransac_camera_height};
 pub use se3::{Pose, mirrored_horizontally, se3_exp, se3_log};

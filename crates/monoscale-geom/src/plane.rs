@@ -141,21 +141,18 @@ pub fn fit_plane_robust(
     Ok(fit)
 }
 
-/// Fits the road plane to a depth map: every pixel with a positive, finite depth is
-/// back-projected through `intrinsics` and weighted by `weights` (a ground mask, or the plane
-/// network's output), then [`fit_plane_robust`] with `cauchy_scale` (0: the paper's plain
-/// weighted least squares) gives the normal and the camera height ĥ. This is the f64
-/// reference of the scale recovery, `s = h_known / ĥ`.
+/// The points a depth map's plane fit uses, with their weights: every pixel with a positive,
+/// finite depth and a positive weight (a ground mask, or the plane network's output),
+/// back-projected through `intrinsics`. A zero, negative or NaN weight leaves its pixel out.
 ///
-/// `depth_m` and `weights` are row-major, `width` pixels per row; errors as
-/// [`fit_plane_weighted`], plus a size mismatch.
-pub fn fit_plane_to_depth(
+/// `depth_m` and `weights` are row-major, `width` pixels per row; `Err` names the sizes when
+/// they do not describe one image.
+pub fn weighted_points(
     depth_m: &[f32],
     weights: &[f64],
     width: usize,
     intrinsics: &Intrinsics,
-    cauchy_scale: f64,
-) -> Result<PlaneFit, GeomError> {
+) -> Result<(Vec<Point3<f64>>, Vec<f64>), GeomError> {
     if depth_m.len() != weights.len() || width == 0 || !depth_m.len().is_multiple_of(width) {
         return Err(GeomError::Invalid(format!(
             "plane fit: {} depths, {} weights and width {width} do not describe one image",
@@ -163,7 +160,7 @@ pub fn fit_plane_to_depth(
             weights.len()
         )));
     }
-    let (points, point_weights): (Vec<Point3<f64>>, Vec<f64>) = depth_m
+    Ok(depth_m
         .iter()
         .zip(weights)
         .enumerate()
@@ -172,7 +169,23 @@ pub fn fit_plane_to_depth(
             let pixel = Point2::new((i % width) as f64, (i / width) as f64);
             (intrinsics.backproject(&pixel, f64::from(d)), w)
         })
-        .unzip();
+        .unzip())
+}
+
+/// Fits the road plane to a depth map: the [`weighted_points`] of `depth_m` and `weights`,
+/// then [`fit_plane_robust`] with `cauchy_scale` (0: the paper's plain weighted least
+/// squares) gives the normal and the camera height ĥ. This is the f64 reference of the scale
+/// recovery, `s = h_known / ĥ`.
+///
+/// Errors as [`weighted_points`] and [`fit_plane_weighted`].
+pub fn fit_plane_to_depth(
+    depth_m: &[f32],
+    weights: &[f64],
+    width: usize,
+    intrinsics: &Intrinsics,
+    cauchy_scale: f64,
+) -> Result<PlaneFit, GeomError> {
+    let (points, point_weights) = weighted_points(depth_m, weights, width, intrinsics)?;
     fit_plane_robust(&points, &point_weights, cauchy_scale)
 }
 
@@ -257,6 +270,22 @@ mod tests {
         assert_relative_eq!(fit.height_m, 1.7, max_relative = 1e-5);
         assert_relative_eq!(fit.normal.y, 1.0, epsilon = 1e-5);
         assert!(fit_plane_to_depth(&depth, &weights[1..], w, &k, 0.0).is_err());
+    }
+
+    #[test]
+    fn weighted_points_keep_positive_depths_and_weights_only() {
+        // A 3x2 image: one pixel each of no depth, infinite depth, a zero, negative and NaN
+        // weight, and one good pixel, (2, 1) at 4 m with weight 0.5.
+        let k = Intrinsics::new(10.0, 10.0, 1.0, 0.5).unwrap();
+        let depth = [0.0, f32::INFINITY, 2.0, 2.0, 2.0, 4.0];
+        let weights = [1.0, 1.0, 0.0, -1.0, f64::NAN, 0.5];
+        let (points, kept) = weighted_points(&depth, &weights, 3, &k).unwrap();
+        assert_eq!(kept, [0.5]);
+        assert_eq!(points, [k.backproject(&Point2::new(2.0, 1.0), 4.0)]);
+        for (weights, width) in [(&weights[1..], 3), (&weights[..], 4), (&weights[..], 0)] {
+            let err = weighted_points(&depth, weights, width, &k).unwrap_err();
+            assert!(err.to_string().contains("6 depths"), "{err}");
+        }
     }
 
     /// A level road 1.7 m below the camera and, in the same mask, sidewalks raised 0.15 m on

@@ -3,8 +3,10 @@
 //! where a road would be (under the camera, about level). The plane is the one the factor
 //! comes from: the run's fit, plain or robust (docs/architecture.md, "The robust plane fit").
 
-use monoscale_geom::nalgebra::{Point2, Vector3};
-use monoscale_geom::{Intrinsics, MASK_WEIGHT_POWER, cauchy_weight, fit_plane_robust};
+use monoscale_geom::nalgebra::Vector3;
+use monoscale_geom::{
+    Intrinsics, MASK_WEIGHT_POWER, cauchy_weight, fit_plane_robust, weighted_points,
+};
 use serde::Serialize;
 
 /// Least share of the image (mask weight per pixel) the ground must cover.
@@ -44,19 +46,15 @@ pub fn scale_confidence(
     intrinsics: &Intrinsics,
     cauchy_scale: f64,
 ) -> Option<ScaleConfidence> {
-    if width == 0 || depth_m.len() != mask.len() || depth_m.is_empty() {
+    if depth_m.is_empty() {
         return None;
     }
-    let mut points = Vec::with_capacity(depth_m.len());
-    let mut weights = Vec::with_capacity(depth_m.len());
-    for (i, (&d, &m)) in depth_m.iter().zip(mask).enumerate() {
-        if !(d.is_finite() && d > 0.0 && m.is_finite()) {
-            continue;
-        }
-        let pixel = Point2::new((i % width) as f64, (i / width) as f64);
-        points.push(intrinsics.backproject(&pixel, f64::from(d)));
-        weights.push(f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER));
-    }
+    // The run's weights, `M³`; a NaN mask value leaves its pixel out.
+    let mask_weights: Vec<f64> = mask
+        .iter()
+        .map(|&m| f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER))
+        .collect();
+    let (points, weights) = weighted_points(depth_m, &mask_weights, width, intrinsics).ok()?;
     let fit = fit_plane_robust(&points, &weights, cauchy_scale).ok()?;
     if !(fit.height_m.is_finite() && fit.height_m > 0.0) {
         return None;
@@ -185,10 +183,9 @@ mod tests {
         // Its residual weighs the sidewalk it sets aside by the Cauchy weights: less than the
         // mask weights alone give about the same plane.
         let fit = robust_fit;
+        let (points, point_weights) = weighted_points(&depth, &weights, w, &k).unwrap();
         let (mut total, mut squared) = (0.0, 0.0);
-        for (i, (&d, &m)) in depth.iter().zip(&weights).enumerate() {
-            let pixel = Point2::new((i % w) as f64, (i / w) as f64);
-            let p = k.backproject(&pixel, f64::from(d));
+        for (p, &m) in points.iter().zip(&point_weights) {
             total += m;
             squared += m * (fit.normal.dot(&p.coords) - fit.height_m).powi(2);
         }
