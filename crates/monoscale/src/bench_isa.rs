@@ -55,6 +55,12 @@ impl IsaLimit {
 
     /// Checks that the PyTorch twin's report (`isa`: ATen's capability and what oneDNN and
     /// MKL printed) shows the limit in effect; `Err` names the library that went wider.
+    ///
+    /// MKL names its instruction set only on Intel CPUs; elsewhere (an AMD EPYC prints
+    /// `Intel(R) Architecture processors, …`) its line names none and is let through, as
+    /// long as it names nothing wider. That costs the comparison nothing: the nets' inference
+    /// and training step make no MKL call (`MKL_VERBOSE=1` over `bench/torch_nets.py`, torch
+    /// 2.16: none; the convolutions are oneDNN's, checked here, the rest ATen's).
     pub fn check_torch(self, report: &Value) -> anyhow::Result<()> {
         if self == Self::Widest {
             return Ok(());
@@ -70,7 +76,8 @@ impl IsaLimit {
                 continue;
             };
             let wider = ["512", "AVX10", "AMX"].iter().any(|w| text.contains(w));
-            if wider || !text.contains("AVX2") {
+            let names_none = library == "mkl" && !["AVX", "SSE"].iter().any(|n| text.contains(n));
+            if wider || !(text.contains("AVX2") || names_none) {
                 bail!("--isa avx2: PyTorch's {library} reports `{text}`, not AVX2");
             }
         }
@@ -99,5 +106,23 @@ mod tests {
         assert!(IsaLimit::Avx2.check_torch(&aten_wide).is_err());
         assert!(IsaLimit::Avx2.check_torch(&json!({})).is_err());
         assert!(IsaLimit::Widest.check_torch(&aten_wide).is_ok());
+    }
+
+    #[test]
+    fn mkl_naming_no_instruction_set_passes_but_a_wider_one_does_not() {
+        let on_amd = json!({"isa": {"aten": "AVX2", "onednn": "Intel AVX2",
+            "mkl": "Intel(R) Architecture processors, Lnx 2.60GHz lp64 gnu_thread"}});
+        assert!(IsaLimit::Avx2.check_torch(&on_amd).is_ok());
+        let mkl_wide = json!({"isa": {"aten": "AVX2", "onednn": "Intel AVX2",
+            "mkl": "Intel(R) Advanced Vector Extensions 512 (Intel(R) AVX-512) enabled processors"}});
+        let err = IsaLimit::Avx2.check_torch(&mkl_wide).unwrap_err();
+        assert!(err.to_string().contains("mkl"), "{err}");
+        let mkl_sse = json!({"isa": {"aten": "AVX2", "onednn": "Intel AVX2",
+            "mkl": "Intel(R) SSE4.2 enabled processors"}});
+        assert!(IsaLimit::Avx2.check_torch(&mkl_sse).is_err());
+        // oneDNN must still name AVX2: only MKL's silence is let through.
+        let onednn_silent = json!({"isa": {"aten": "AVX2", "onednn": "Intel processors",
+            "mkl": null}});
+        assert!(IsaLimit::Avx2.check_torch(&onednn_silent).is_err());
     }
 }
