@@ -49,10 +49,16 @@ pub fn scale_confidence(
     if depth_m.is_empty() {
         return None;
     }
-    // The run's weights, `M³`; a NaN mask value leaves its pixel out.
+    // The run's weights, `M³`; a mask value that is not finite leaves its pixel out.
     let mask_weights: Vec<f64> = mask
         .iter()
-        .map(|&m| f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER))
+        .map(|&m| {
+            if m.is_finite() {
+                f64::from(m.clamp(0.0, 1.0)).powi(MASK_WEIGHT_POWER)
+            } else {
+                0.0
+            }
+        })
         .collect();
     let (points, weights) = weighted_points(depth_m, &mask_weights, width, intrinsics).ok()?;
     let fit = fit_plane_robust(&points, &weights, cauchy_scale).ok()?;
@@ -142,6 +148,18 @@ mod tests {
             .collect();
         let c = scale_confidence(&depth, &sliver, w, &k, 0.0);
         assert!(c.is_none_or(|c| !c.trusted), "{c:?}");
+        // A mask value that is not finite leaves its pixel out, as the 0 there does (a sky
+        // pixel, far off the road's plane: counted, it would tilt the fit).
+        let mut holed = lower.clone();
+        let expected = scale_confidence(&depth, &holed, w, &k, 0.05);
+        for bad in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+            holed[5 * w + 3] = bad;
+            assert_eq!(
+                scale_confidence(&depth, &holed, w, &k, 0.05),
+                expected,
+                "{bad}"
+            );
+        }
     }
 
     #[test]
