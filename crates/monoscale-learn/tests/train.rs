@@ -12,6 +12,7 @@ use monoscale_data::depth::read_depth_png;
 use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
 use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
 use monoscale_learn::checkpoint::load_checkpoint;
+use monoscale_learn::infer::RunModel;
 use monoscale_learn::losses::stereo_consistency;
 use monoscale_learn::nets::DepthNet;
 use monoscale_learn::train::{
@@ -322,27 +323,24 @@ fn scale_terms_pull_the_scale_factor_toward_one() {
     assert!(end < 0.5 * start, "|s - 1| from {start} to {end}: {s:?}");
 }
 
-/// Stage 3 from a fresh stage-1 run on `world` with the scale term `scale` at `weight` (set
-/// by `set_weight`) and at 0 (which still logs it): the term's mean over each run's last
-/// epoch. Both runs draw the same batches (same seed), and a whole epoch's mean quiets the
-/// batch-to-batch spread of two-sample batches, which the last 3 iterations alone do not.
-fn scale_term_with_and_without(
+/// Stage 3 from a fresh stage-1 run on `world` with the scale losses `scale` and a weight
+/// set by `set_weight`, once at `weight` (run `weighted`) and once at 0 (run `control`): the
+/// two run folders. Both runs draw the same batches (same seed).
+fn stage3_with_and_without(
     dir: &Path,
     world: &Path,
     scale: ScaleLosses,
-    term: &str,
     weight: f32,
     set_weight: fn(&mut TrainConfig, f32),
-) -> (f64, f64) {
-    const ITERATIONS_PER_EPOCH: usize = 11;
+) -> (PathBuf, PathBuf) {
     let mut config = tiny();
-    config.schedule.max_iterations_per_epoch = ITERATIONS_PER_EPOCH;
+    config.schedule.max_iterations_per_epoch = 11;
     let stage1 = dir.join("stage1");
     train(options(Stage::DepthPose, world, &stage1, config.clone()));
     config.optim.lr_depth = 2e-3;
     config.optim.lr_egomotion = 2e-3;
     config.schedule.scaled_epochs = 3;
-    let final_term = |weight: f32, name: &str| {
+    let stage3 = |weight: f32, name: &str| {
         let mut config = config.clone();
         set_weight(&mut config, weight);
         let out = dir.join(name);
@@ -352,32 +350,63 @@ fn scale_term_with_and_without(
         train(run);
         let rows = read_iteration_rows(&out.join("metrics.jsonl")).unwrap();
         assert!(rows.iter().all(|r| !r.terms.contains_key("depth_scaling")));
-        let values: Vec<f64> = rows.iter().map(|r| r.terms[term]).collect();
-        let last_epoch = &values[values.len() - ITERATIONS_PER_EPOCH..];
-        last_epoch.iter().sum::<f64>() / ITERATIONS_PER_EPOCH as f64
+        out
     };
-    (final_term(weight, "weighted"), final_term(0.0, "control"))
+    (stage3(weight, "weighted"), stage3(0.0, "control"))
+}
+
+/// The mean distance, metres, between the translation that `run`'s egomotion net predicts
+/// from each frame of `world`'s validation sequence to the next and the exact one: the
+/// frames no training step saw, scored against the truth itself rather than a logged batch
+/// term.
+fn validation_translation_error_m(run: &Path, world: &Path) -> f64 {
+    let opened = DataSource::Synthetic(world.to_path_buf())
+        .open(64, 128, None, false)
+        .unwrap();
+    let seq = &opened.validation[0];
+    let model = RunModel::load(run, &Device::flex()).unwrap();
+    let positions: Vec<usize> = (0..seq.frames.len()).collect();
+    let motions = model
+        .predict_sequence_motion(seq, &positions)
+        .unwrap()
+        .expect("an egomotion net");
+    let errors: Vec<f64> = motions
+        .iter()
+        .zip(seq.frames.windows(2))
+        .map(|(predicted, pair)| {
+            let pose = |i: usize| pair[i].t_world_cam.expect("a synthetic frame's pose");
+            let exact = pose(1).inverse() * pose(0);
+            (predicted.translation.vector - exact.translation.vector).norm()
+        })
+        .collect();
+    assert_eq!(errors.len(), seq.frames.len() - 1);
+    errors.iter().sum::<f64>() / errors.len() as f64
 }
 
 /// Pose supervision (the paper's comparison) trains stage 3 from the true motions alone, no
-/// plane net: the supervised term ends lower than in the same run with its weight at 0; data
+/// plane net: on the held-out validation frames its egomotion net's translations end nearer
+/// the exact ones than those of the same run with the supervision's weight at 0; data
 /// without poses is refused before anything is written.
 #[test]
 fn pose_supervision_pulls_the_motion_toward_the_truth() {
     let dir = tempfile::tempdir().unwrap();
     let world = tiny_world(dir.path(), 24);
     // A strong weight, so that 33 iterations of tiny nets show the pull.
-    let (supervised, control) = scale_term_with_and_without(
+    let (supervised, control) = stage3_with_and_without(
         dir.path(),
         &world,
         ScaleLosses::POSE_SUPERVISION,
-        "pose_supervision",
         20.0,
         |c, w| c.loss.pose_supervision = w,
     );
+    let supervised = validation_translation_error_m(&supervised, &world);
+    let control = validation_translation_error_m(&control, &world);
+    // Measured: 0.98 m against 1.21 m, of motions of 1.06-1.27 m a frame (the control's
+    // translations stay near 0; the supervised ones reach about a fifth of the truth, and no
+    // further in twice the iterations).
     assert!(
-        supervised < 0.95 * control,
-        "pose supervision term at the end: {supervised} supervised, {control} without"
+        supervised < 0.9 * control,
+        "translation error on validation: {supervised} m supervised, {control} m without"
     );
     let stage1 = dir.path().join("stage1");
     let config = tiny();
