@@ -50,33 +50,14 @@ pub fn project(points: Tensor<3>, k: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::TensorData;
+    use crate::train::intrinsics_tensors;
+    use monoscale_geom::Intrinsics;
 
     #[test]
     fn backproject_then_project_returns_the_pixel_grid() {
         let device = Device::flex();
-        let (fx, fy, cx, cy) = (20.0f32, 18.0, 4.5, 3.0);
-        let k = Tensor::<3>::from_data(
-            TensorData::new(vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0], [1, 3, 3]),
-            &device,
-        );
-        let inv_k = Tensor::<3>::from_data(
-            TensorData::new(
-                vec![
-                    1.0 / fx,
-                    0.0,
-                    -cx / fx,
-                    0.0,
-                    1.0 / fy,
-                    -cy / fy,
-                    0.0,
-                    0.0,
-                    1.0,
-                ],
-                [1, 3, 3],
-            ),
-            &device,
-        );
+        let intrinsics = Intrinsics::new(20.0, 18.0, 4.5, 3.0).unwrap();
+        let (k, inv_k) = intrinsics_tensors(&[intrinsics], &device);
         let depth = Tensor::<4>::random(
             [1, 1, 5, 7],
             burn::tensor::Distribution::Uniform(1.0, 30.0),
