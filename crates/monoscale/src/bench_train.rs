@@ -26,7 +26,7 @@ use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
 use monoscale_learn::device::DeviceSpec;
 use monoscale_learn::nets::{DepthNet, EgomotionNet, PlaneNet, trainable_param_count};
 use monoscale_learn::train::{
-    DataSource, PhaseClock, ScaleLosses, StepPhase, TrainBatch, TrainConfig,
+    DataSource, PhaseClock, ScaleLosses, Stage, StepPhase, TrainBatch, TrainConfig,
     depth_pose_objective_timed,
 };
 use monoscale_ops::optim::FusedAdamConfig;
@@ -377,7 +377,7 @@ impl Step {
     }
 
     fn learning_rates(&self) -> (f64, f64) {
-        let factor = self.config.lr_factor(EPOCH);
+        let factor = self.config.lr_factor(Stage::Scaled, EPOCH);
         (
             self.config.optim.lr_depth * factor,
             self.config.optim.lr_egomotion * factor,

@@ -11,7 +11,7 @@ use monoscale_data::augment::AugmentParams;
 use monoscale_data::flow::FarnebackParams;
 use serde::{Deserialize, Serialize};
 
-use super::TrainError;
+use super::{Stage, TrainError};
 use crate::losses::LossConfig;
 use crate::nets::{
     DepthDecoderConfig, DepthNetConfig, EgomotionNetConfig, PlaneDecoderConfig, PlaneNetConfig,
@@ -158,6 +158,13 @@ pub struct OptimConfig {
     pub lr_plane: f64,
     /// The depth and egomotion learning rates halve every this many epochs.
     pub halve_every_epochs: usize,
+    /// Stage 3's depth and egomotion learning rates halve every this many epochs instead
+    /// (absent: `halve_every_epochs`, as in every config before the key). The scale terms
+    /// pull toward a target that moves with the prediction, so the batch factor swings about
+    /// 1 with an amplitude that follows the step size, and a short stage 3 ends wherever the
+    /// swing stops unless its rates fall (docs/training.md, "Stage 3's swing: an experiment").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scaled_halve_every_epochs: Option<usize>,
     /// The plane learning rate halves every this many epochs.
     pub plane_halve_every_epochs: usize,
     /// Adam's first-moment decay.
@@ -296,6 +303,12 @@ impl TrainConfig {
             ("data.max_frame_stride", self.data.max_frame_stride),
             ("optim.halve_every_epochs", self.optim.halve_every_epochs),
             (
+                "optim.scaled_halve_every_epochs",
+                self.optim
+                    .scaled_halve_every_epochs
+                    .unwrap_or(self.optim.halve_every_epochs),
+            ),
+            (
                 "optim.plane_halve_every_epochs",
                 self.optim.plane_halve_every_epochs,
             ),
@@ -365,10 +378,15 @@ impl TrainConfig {
             .with_image_width(self.model.width)
     }
 
-    /// The depth/egomotion learning-rate factor in epoch `epoch` (from 0): halved every
-    /// `optim.halve_every_epochs`.
-    pub fn lr_factor(&self, epoch: usize) -> f64 {
-        halving(epoch, self.optim.halve_every_epochs)
+    /// The depth/egomotion learning-rate factor of `stage` in epoch `epoch` (from 0): halved
+    /// every `optim.halve_every_epochs`, or in stage 3 every
+    /// `optim.scaled_halve_every_epochs` where that is given.
+    pub fn lr_factor(&self, stage: Stage, epoch: usize) -> f64 {
+        let every = match (stage, self.optim.scaled_halve_every_epochs) {
+            (Stage::Scaled, Some(every)) => every,
+            _ => self.optim.halve_every_epochs,
+        };
+        halving(epoch, every)
     }
 
     /// The plane learning-rate factor in epoch `epoch` (from 0).
@@ -488,11 +506,20 @@ mod tests {
 
     #[test]
     fn learning_rates_halve_on_schedule() {
-        let c = TrainConfig::preset("kitti").unwrap();
-        assert_eq!(c.lr_factor(0), 1.0);
-        assert_eq!(c.lr_factor(3), 1.0);
-        assert_eq!(c.lr_factor(4), 0.5);
-        assert_eq!(c.lr_factor(9), 0.25);
+        let mut c = TrainConfig::preset("kitti").unwrap();
+        for stage in [Stage::DepthPose, Stage::Scaled] {
+            assert_eq!(c.lr_factor(stage, 0), 1.0);
+            assert_eq!(c.lr_factor(stage, 3), 1.0);
+            assert_eq!(c.lr_factor(stage, 4), 0.5);
+            assert_eq!(c.lr_factor(stage, 9), 0.25);
+        }
         assert_eq!(c.plane_lr_factor(6), 0.5);
+        // Stage 3's own schedule leaves stage 1's alone.
+        c.optim.scaled_halve_every_epochs = Some(1);
+        assert_eq!(c.lr_factor(Stage::Scaled, 2), 0.25);
+        assert_eq!(c.lr_factor(Stage::DepthPose, 2), 1.0);
+        c.optim.scaled_halve_every_epochs = Some(0);
+        let err = c.validate().unwrap_err();
+        assert!(err.contains("optim.scaled_halve_every_epochs = 0"), "{err}");
     }
 }

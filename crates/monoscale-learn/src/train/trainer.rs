@@ -541,7 +541,7 @@ impl Trainer {
     /// The learning rates of `epoch`.
     fn learning_rates(&self, epoch: usize) -> LearningRates {
         let o = &self.config.optim;
-        let factor = self.config.lr_factor(epoch);
+        let factor = self.config.lr_factor(self.info.stage, epoch);
         LearningRates {
             depth: o.lr_depth * factor,
             egomotion: o.lr_egomotion * factor,

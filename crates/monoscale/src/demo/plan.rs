@@ -16,11 +16,6 @@ pub const SIZE: (u32, u32) = (96, 320);
 pub const SEQUENCES: usize = 6;
 /// The world's seed (the committed checkpoints were trained on the world of this seed).
 pub const WORLD_SEED: u64 = 0;
-/// Stage 3's learning rates halve after each of its (150-iteration) epochs, so the third runs
-/// at a quarter: the batch factor's swing about 1 shrinks with the rate, and halving once, after
-/// the second epoch, left the test factor wherever the swing stopped (docs/training.md,
-/// "Stage 3's swing: an experiment").
-const SCALED_HALVE_EVERY_EPOCHS: usize = 1;
 /// The name of the record that says what kind of demo an output folder holds.
 const PLAN_FILE: &str = "demo.toml";
 
@@ -74,7 +69,6 @@ impl DemoPlan {
             Stage::Scaled => {
                 config.schedule.scaled_epochs = self.scaled.0;
                 config.schedule.max_iterations_per_epoch = self.scaled.1;
-                config.optim.halve_every_epochs = SCALED_HALVE_EVERY_EPOCHS;
             }
             Stage::DepthPose | Stage::Plane => {
                 config.schedule.max_iterations_per_epoch = self.unscaled_cap.0;
@@ -189,7 +183,9 @@ mod tests {
             ),
             (3, 150)
         );
-        assert_eq!(c.optim.halve_every_epochs, 1);
+        // The preset's stage-3 schedule: the rates halve after each epoch, stage 1's every 4.
+        assert_eq!(c.lr_factor(Stage::Scaled, 2), 0.25);
+        assert_eq!(c.lr_factor(Stage::DepthPose, 2), 1.0);
         let c = plan.config(Stage::DepthPose).unwrap();
         assert_eq!(c.schedule.max_iterations_per_epoch, 0);
         assert_eq!(c.schedule.depth_pose_epochs, 8);
