@@ -33,7 +33,8 @@ import numpy as np
 from PIL import Image
 
 BANDS = [0.05, 0.1, 0.2]
-ROW_BANDS = [(48, 56), (56, 64), (64, 72), (72, 80), (80, 88), (88, 96)]
+# The image's lower half in six bands of rows (rows 48-55 .. 88-95 at the demo's height of 96).
+ROW_BAND_COUNT = 6
 ROW_RELATIVE_BAND = 0.05
 SIDEWALK_Q = 0.91
 SIDEWALK_TOLERANCE = 0.03
@@ -80,6 +81,9 @@ def main():
     if missing:
         raise SystemExit(f"{args.infer / 'mask'}: no mask for frames {', '.join(missing[:5])} "
                          "(an infer output of a run with a plane net holds one per frame)")
+    height = np.load(files[0]).shape[0]
+    row_bands = [(round(height * (1 + i / ROW_BAND_COUNT) / 2),
+                  round(height * (1 + (i + 1) / ROW_BAND_COUNT) / 2)) for i in range(ROW_BAND_COUNT)]
     iou = {}
     rows = {}
     mask_rows = {}
@@ -93,7 +97,7 @@ def main():
         mask = np.array(Image.open(args.infer / "mask" / f"{path.stem}.png")) >= MASK_BYTE_ABOVE_HALF
         false_positive = mask & ~road
         near_road = false_positive & ~sidewalk & (exact_q > NEAR_ROAD_Q) & (exact > 0)
-        for band in [*ROW_BANDS, (0, None)]:
+        for band in [*row_bands, (0, None)]:
             r = slice(*band)
             tally = mask_rows.setdefault(band, np.zeros(7, np.int64))
             tally += [(mask & road)[r].sum(), false_positive[r].sum(), (~mask & road)[r].sum(),
@@ -115,7 +119,7 @@ def main():
         q90 = np.array([np.percentile(row[row > BELOW_HORIZON_Q], 90)
                         if (row > BELOW_HORIZON_Q).sum() >= 10 else np.nan for row in q])
         in_band = np.abs(q / q90[:, None] - 1) < ROW_RELATIVE_BAND
-        for band in ROW_BANDS:
+        for band in row_bands:
             rows_of = slice(*band)
             for kind, pixels in [("road", road), ("sidewalk", sidewalk)]:
                 entry = rows.setdefault((band, kind), ([], [0, 0]))
@@ -128,7 +132,7 @@ def main():
         print(f"| {name} | {label} | {inter / max(union, 1):.3f} |")
     print("\n| rows | road: q p10 / p50 / p90 | sidewalk: q p10 / p50 / p90 "
           f"| inside |q/q90 - 1| < {ROW_RELATIVE_BAND}: road / sidewalk |\n|---|---|---|---|")
-    for band in ROW_BANDS:
+    for band in row_bands:
         cells = []
         shares = []
         for kind in ["road", "sidewalk"]:
