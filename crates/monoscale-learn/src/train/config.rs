@@ -304,9 +304,7 @@ impl TrainConfig {
             ("optim.halve_every_epochs", self.optim.halve_every_epochs),
             (
                 "optim.scaled_halve_every_epochs",
-                self.optim
-                    .scaled_halve_every_epochs
-                    .unwrap_or(self.optim.halve_every_epochs),
+                self.halve_every_epochs(Stage::Scaled),
             ),
             (
                 "optim.plane_halve_every_epochs",
@@ -378,15 +376,20 @@ impl TrainConfig {
             .with_image_width(self.model.width)
     }
 
-    /// The depth/egomotion learning-rate factor of `stage` in epoch `epoch` (from 0): halved
-    /// every `optim.halve_every_epochs`, or in stage 3 every
-    /// `optim.scaled_halve_every_epochs` where that is given.
-    pub fn lr_factor(&self, stage: Stage, epoch: usize) -> f64 {
-        let every = match (stage, self.optim.scaled_halve_every_epochs) {
+    /// Every how many epochs `stage`'s depth/egomotion learning rates halve:
+    /// `optim.halve_every_epochs`, or in stage 3 `optim.scaled_halve_every_epochs` where that
+    /// is given.
+    pub fn halve_every_epochs(&self, stage: Stage) -> usize {
+        match (stage, self.optim.scaled_halve_every_epochs) {
             (Stage::Scaled, Some(every)) => every,
             _ => self.optim.halve_every_epochs,
-        };
-        halving(epoch, every)
+        }
+    }
+
+    /// The depth/egomotion learning-rate factor of `stage` in epoch `epoch` (from 0): halved
+    /// every [`TrainConfig::halve_every_epochs`] epochs.
+    pub fn lr_factor(&self, stage: Stage, epoch: usize) -> f64 {
+        halving(epoch, self.halve_every_epochs(stage))
     }
 
     /// The plane learning-rate factor in epoch `epoch` (from 0).
