@@ -105,7 +105,13 @@ fn assert_all_terms_finite(inputs: &Inputs) {
         (LossTerm::CameraHeight, camera_height_loss(&plane)),
         (
             LossTerm::PlaneConsistency,
-            plane_consistency(mask.clone(), depth_t.clone(), inv_k.clone(), &prior_plane),
+            plane_consistency(
+                mask.clone(),
+                depth_t.clone(),
+                inv_k.clone(),
+                &prior_plane,
+                None,
+            ),
         ),
         (LossTerm::PlaneRegulariser, plane_regulariser(mask.clone())),
         (

@@ -89,6 +89,12 @@ pub struct LossConfig {
     /// Weight of the plane net's regulariser (`lambda_reg`).
     #[config(default = 0.05)]
     pub plane_regulariser: f32,
+    /// Beyond the paper: stage 2's cost per standard deviation of colour distance from the
+    /// training region beyond the road's own texture ([`super::colour_excess`]), added to
+    /// each pixel's plane distance. 0 (the default, and an absent key) is the paper's purely
+    /// geometric target; read it through [`LossConfig::plane_appearance_weight`]
+    /// (docs/training.md, "Stage 2's appearance term: an experiment").
+    pub plane_appearance: Option<f32>,
     /// Weight of pose supervision with ground-truth poses, computed only in stage 3 with
     /// `--scale-source pose-supervision` (the paper's comparison; 1.0 is the reference's 30
     /// in its 30 m unit, restated for metres).
@@ -123,6 +129,12 @@ impl LossConfig {
     /// the plain fit).
     pub fn plane_fit_cauchy(&self) -> f32 {
         self.plane_fit_cauchy_scale.unwrap_or(0.0)
+    }
+
+    /// Stage 2's appearance weight, [`LossConfig::plane_appearance`] (0 when absent: the
+    /// paper's target).
+    pub fn plane_appearance_weight(&self) -> f32 {
+        self.plane_appearance.unwrap_or(0.0)
     }
 
     /// [`LossConfig::photometric_scales`] as a divisor (at least 1).

@@ -29,7 +29,7 @@ pub use photometric::{
     INVALID_ERROR, auto_mask, auto_masked_reconstruction, min_over_sources, photometric_error,
     reconstruction_loss, ssim_dissimilarity,
 };
-pub use plane::{plane_consistency, plane_region_prior, plane_regulariser};
+pub use plane::{colour_excess, plane_consistency, plane_region_prior, plane_regulariser};
 pub use scaling::{camera_height_loss, depth_scaling_loss, translation_scaling_loss};
 pub use smoothness::edge_aware_smoothness;
 pub use supervision::{pose_supervision, stereo_consistency};

@@ -295,6 +295,13 @@ impl TrainConfig {
                  (0: the plain least-squares plane fit)"
             ));
         }
+        let appearance = self.loss.plane_appearance_weight();
+        if !(appearance.is_finite() && appearance >= 0.0) {
+            return Err(format!(
+                "loss.plane_appearance = {appearance}: expected a finite number >= 0 \
+                 (0: the paper's purely geometric plane target)"
+            ));
+        }
         let positive = [
             ("data.batch_size", self.data.batch_size),
             ("data.plane_batch_size", self.data.plane_batch_size),
@@ -452,41 +459,63 @@ mod tests {
                 "{err}"
             );
         }
-        for cauchy in ["-0.05", "nan"] {
-            let bad: Vec<String> = good
-                .lines()
-                .map(|line| match line.starts_with("plane_fit_cauchy_scale") {
-                    true => format!("plane_fit_cauchy_scale = {cauchy}"),
-                    false => line.to_string(),
-                })
-                .collect();
-            let bad = bad.join("\n");
-            let err = TrainConfig::from_toml(&bad, Path::new("run.toml"))
-                .unwrap_err()
-                .to_string();
-            assert!(err.contains("loss.plane_fit_cauchy_scale"), "{err}");
+        for key in ["plane_fit_cauchy_scale", "plane_appearance"] {
+            for value in ["-0.05", "nan"] {
+                let bad: Vec<String> = good
+                    .lines()
+                    .map(|line| match line.starts_with(&format!("{key} =")) {
+                        true => format!("{key} = {value}"),
+                        false => line.to_string(),
+                    })
+                    .collect();
+                let bad = bad.join("\n");
+                let err = TrainConfig::from_toml(&bad, Path::new("run.toml"))
+                    .unwrap_err()
+                    .to_string();
+                assert!(err.contains(&format!("loss.{key}")), "{err}");
+            }
         }
         let err = TrainConfig::preset("kity").unwrap_err().to_string();
         assert!(err.contains("kity") && err.contains("kitti"), "{err}");
     }
 
-    #[test]
-    fn a_config_older_than_the_robust_fit_reads_as_the_plain_fit() {
-        let preset = TrainConfig::preset("tiny").unwrap();
-        assert_eq!(preset.loss.plane_fit_cauchy(), 0.05);
+    /// The `demo` preset with the lines starting with `key =` left out.
+    fn demo_preset_without(key: &str) -> TrainConfig {
         let older: Vec<&str> = PRESETS
             .iter()
-            .find(|(name, _)| *name == "tiny")
+            .find(|(name, _)| *name == "demo")
             .unwrap()
             .1
             .lines()
-            .filter(|line| !line.starts_with("plane_fit_cauchy_scale"))
+            .filter(|line| !line.starts_with(&format!("{key} =")))
             .collect();
-        let older = TrainConfig::from_toml(&older.join("\n"), Path::new("config.toml")).unwrap();
+        TrainConfig::from_toml(&older.join("\n"), Path::new("config.toml")).unwrap()
+    }
+
+    #[test]
+    fn a_config_older_than_the_robust_fit_reads_as_the_plain_fit() {
+        let preset = TrainConfig::preset("demo").unwrap();
+        assert_eq!(preset.loss.plane_fit_cauchy(), 0.05);
+        let older = demo_preset_without("plane_fit_cauchy_scale");
         assert_eq!(older.loss.plane_fit_cauchy_scale, None);
         assert_eq!(older.loss.plane_fit_cauchy(), 0.0);
         let back = TrainConfig::from_toml(&older.to_toml(), Path::new("x")).unwrap();
         assert_eq!(back.loss.plane_fit_cauchy_scale, None);
+    }
+
+    #[test]
+    fn a_config_older_than_the_appearance_term_reads_as_the_papers_target() {
+        let preset = TrainConfig::preset("demo").unwrap();
+        assert!(preset.loss.plane_appearance_weight() > 0.0);
+        for name in ["kitti", "robotcar"] {
+            let real = TrainConfig::preset(name).unwrap();
+            assert_eq!(real.loss.plane_appearance_weight(), 0.0, "{name}");
+        }
+        let older = demo_preset_without("plane_appearance");
+        assert_eq!(older.loss.plane_appearance, None);
+        assert_eq!(older.loss.plane_appearance_weight(), 0.0);
+        let back = TrainConfig::from_toml(&older.to_toml(), Path::new("x")).unwrap();
+        assert_eq!(back.loss.plane_appearance, None);
     }
 
     #[test]

@@ -14,7 +14,7 @@ use super::{TrainBatch, TrainError};
 use crate::geometry::{Reprojection, reproject, sample, se3_exp, translation_of};
 use crate::losses::{
     LossConfig, LossTerm, LossTerms, auto_mask, auto_masked_reconstruction, camera_height_loss,
-    coarse_reconstruction, consistency_weight, depth_difference, depth_scaling_loss,
+    coarse_reconstruction, colour_excess, consistency_weight, depth_difference, depth_scaling_loss,
     edge_aware_smoothness, masked_mean, photometric_error, plane_consistency, plane_region_prior,
     plane_regulariser, pose_consistency, pose_supervision, stereo_consistency,
     translation_scaling_loss,
@@ -445,11 +445,29 @@ pub fn plane_objective(
         &batch.camera_heights_m,
         0.0,
     );
+    let appearance = match loss.plane_appearance_weight() > 0.0 {
+        true => Some(
+            colour_excess(batch.targets.clone())
+                .map_err(|e| TrainError::BadValue {
+                    what: "target images",
+                    value: format!("{e:?}"),
+                    expected: "f32 values",
+                })?
+                .mul_scalar(loss.plane_appearance_weight()),
+        ),
+        false => None,
+    };
     let mask = plane.forward(batch.target_inputs.clone())?; // [B, 1, H, W]
     let terms = vec![
         (
             LossTerm::PlaneConsistency,
-            plane_consistency(mask.clone(), depth_m, batch.inv_k.clone(), &reference),
+            plane_consistency(
+                mask.clone(),
+                depth_m,
+                batch.inv_k.clone(),
+                &reference,
+                appearance,
+            ),
         ),
         (LossTerm::PlaneRegulariser, plane_regulariser(mask)),
     ];
