@@ -91,9 +91,10 @@ pub struct LossConfig {
     pub plane_regulariser: f32,
     /// Beyond the paper: stage 2's cost per standard deviation of colour distance from the
     /// training region beyond the road's own texture ([`super::colour_excess`]), added to
-    /// each pixel's plane distance. 0 (the default, and an absent key) is the paper's purely
-    /// geometric target; read it through [`LossConfig::plane_appearance_weight`]
-    /// (docs/training.md, "Stage 2's appearance term: an experiment").
+    /// each pixel's plane distance (docs/architecture.md, "Stage 2's appearance term"). 0, or
+    /// an absent key (every config older than it), is the paper's purely geometric target;
+    /// read it through [`LossConfig::plane_appearance_weight`]. 0.4 in the `demo` preset, 0 in
+    /// the others (docs/training.md, "Stage 2's appearance term: an experiment").
     pub plane_appearance: Option<f32>,
     /// Weight of pose supervision with ground-truth poses, computed only in stage 3 with
     /// `--scale-source pose-supervision` (the paper's comparison; 1.0 is the reference's 30
