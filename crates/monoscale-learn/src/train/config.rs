@@ -288,19 +288,23 @@ impl TrainConfig {
         ] {
             check_width_multiplier(key, width).map_err(|e| e.to_string())?;
         }
-        let cauchy = self.loss.plane_fit_cauchy();
-        if !(cauchy.is_finite() && cauchy >= 0.0) {
-            return Err(format!(
-                "loss.plane_fit_cauchy_scale = {cauchy}: expected a finite number >= 0 \
-                 (0: the plain least-squares plane fit)"
-            ));
-        }
-        let appearance = self.loss.plane_appearance_weight();
-        if !(appearance.is_finite() && appearance >= 0.0) {
-            return Err(format!(
-                "loss.plane_appearance = {appearance}: expected a finite number >= 0 \
-                 (0: the paper's purely geometric plane target)"
-            ));
+        for (key, value, zero_means) in [
+            (
+                "loss.plane_fit_cauchy_scale",
+                self.loss.plane_fit_cauchy(),
+                "the plain least-squares plane fit",
+            ),
+            (
+                "loss.plane_appearance",
+                self.loss.plane_appearance_weight(),
+                "the paper's purely geometric plane target",
+            ),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(format!(
+                    "{key} = {value}: expected a finite number >= 0 (0: {zero_means})"
+                ));
+            }
         }
         let positive = [
             ("data.batch_size", self.data.batch_size),
