@@ -6,12 +6,11 @@
 //! contiguous load per vector of pixels and one fused multiply-add per channel and vector.
 //!
 //! The register blocks exist in AVX-512 (16 pixels per vector, 32 registers) and AVX2 + FMA
-//! (8 pixels, 16 registers), [`DirectIsa`]. Two blockings of `C` channels × `V` vectors each:
-//! a wide one for the 5x5/7x7 and stride-2 layers with 8–64 outputs (the egomotion net's
-//! 8 → 16, 16 → 32 and 32 → 64 layers, the 3 → 64 stem): 8 channels × 32 pixels in
-//! AVX-512, 4 channels × 16 pixels in AVX2 (8 accumulators, 2 pixel vectors and a broadcast
-//! weight in the 16 registers; 4 × 24 needed a 17th and spilled an accumulator every tap);
-//! and a long one for the 32 → 1 heads, one output channel at a time × 8 vectors.
+//! (8 pixels, 16 registers), [`DirectIsa`]; [`RegisterBlock`] lists them. A layer's output
+//! channels are cut into blocks of one pixel width ([`channel_blocks`]): wide blocks for the
+//! 5x5/7x7 and stride-2 layers with 8–64 outputs (the egomotion net's 8 → 16, 16 → 32 and
+//! 32 → 64 layers, the 3 → 64 stem), and long ones for the 32 → 1 heads, one output channel
+//! at a time × 8 vectors.
 
 use super::epilogue::Epilogue;
 use super::gemm::SharedMut;
@@ -65,14 +64,115 @@ impl DirectIsa {
     }
 }
 
-/// The wide blockings (output channels, pixel vectors) for layers with 8–64 output
-/// channels: 16 of AVX-512's 32 registers hold accumulators, 8 of AVX2's 16.
-const WIDE_AVX512: [usize; 2] = [8, 2];
-const WIDE_AVX2: [usize; 2] = [4, 2];
+/// One register block's shape (output channels × pixel vectors) and the intrinsics that
+/// compute it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RegisterBlock {
+    /// AVX-512's wide block: 8 channels × 32 pixels, 16 of the 32 registers accumulators.
+    Avx512Wide,
+    /// AVX2's wide block: 6 channels × 16 pixels, 12 accumulators, 2 pixel vectors and a
+    /// broadcast weight in 15 of the 16 registers. With 8 accumulators (4 channels) the FMA
+    /// units wait on their own latency; 4 × 24 pixels needed a 17th register and spilled an
+    /// accumulator every tap (docs/performance.md, "AVX2, forced on the AVX-512 machine").
+    Avx2Wide,
+    /// AVX2's tail block, 4 channels × 16 pixels: the last channels of a layer whose output
+    /// channels 6 does not divide (16 = 6 + 6 + 4), so no block computes padding.
+    Avx2Tail,
+    /// The long block in either instruction set: 1 channel × 8 vectors (8 accumulators along
+    /// one row), for the heads' few output channels.
+    Long(DirectIsa),
+}
 
-/// The long blocking: one output channel × 8 vectors (8 accumulators along one row), for
-/// the heads' few output channels, in either instruction set.
-const LONG: [usize; 2] = [1, 8];
+impl RegisterBlock {
+    /// Output channels per block.
+    const fn channels(self) -> usize {
+        match self {
+            Self::Avx512Wide => 8,
+            Self::Avx2Wide => 6,
+            Self::Avx2Tail => 4,
+            Self::Long(_) => 1,
+        }
+    }
+
+    /// Pixels per block (one row's).
+    const fn pixels(self) -> usize {
+        match self {
+            Self::Avx512Wide => 32,
+            Self::Avx2Wide | Self::Avx2Tail => 16,
+            Self::Long(isa) => 8 * lanes(isa),
+        }
+    }
+
+    /// `sums[o·row_stride + x] = Σ_t weights[t·C + o] · padded[offsets[t] + x]` for the block's
+    /// `C` channels `o` and pixels `x`.
+    ///
+    /// # Safety
+    /// The CPU has the block's instruction set; `offsets[t] + pixels ≤ padded.len()` for
+    /// every `t`; `weights` holds `C` values per offset; `sums` holds
+    /// `(C − 1)·row_stride + pixels` values.
+    unsafe fn sums(
+        self,
+        padded: &[f32],
+        offsets: &[usize],
+        weights: &[f32],
+        sums: &mut [f32],
+        row_stride: usize,
+    ) {
+        // SAFETY: the caller's contract is each function's.
+        unsafe {
+            match self {
+                Self::Avx512Wide => {
+                    avx512::block_sums::<8, 2>(padded, offsets, weights, sums, row_stride)
+                }
+                Self::Avx2Wide => {
+                    avx2::block_sums::<6, 2>(padded, offsets, weights, sums, row_stride)
+                }
+                Self::Avx2Tail => {
+                    avx2::block_sums::<4, 2>(padded, offsets, weights, sums, row_stride)
+                }
+                Self::Long(DirectIsa::Avx512) => {
+                    avx512::block_sums::<1, 8>(padded, offsets, weights, sums, row_stride)
+                }
+                Self::Long(DirectIsa::Avx2) => {
+                    avx2::block_sums::<1, 8>(padded, offsets, weights, sums, row_stride)
+                }
+            }
+        }
+    }
+}
+
+/// A layer's output channels as register blocks `(first channel, block)`, in order, all of
+/// one pixel width; only the last block may reach past `C_out` (its extra channels computed
+/// with zero weights and dropped). AVX2 layers take as many 6-channel blocks as leave a
+/// multiple of 4 for tail blocks (16 → 6 + 6 + 4, 32 → 4 × 6 + 2 × 4, 64 → 10 × 6 + 4);
+/// an odd count, which no such split fits, pads its last 6-channel block.
+fn channel_blocks(isa: DirectIsa, c_out: usize) -> Vec<(usize, RegisterBlock)> {
+    let repeat = |block: RegisterBlock, from: usize, to: usize| {
+        (from..to)
+            .step_by(block.channels())
+            .map(move |first| (first, block))
+    };
+    if c_out <= MAX_LONG_CHANNELS {
+        return repeat(RegisterBlock::Long(isa), 0, c_out).collect();
+    }
+    match isa {
+        DirectIsa::Avx512 => repeat(RegisterBlock::Avx512Wide, 0, c_out).collect(),
+        DirectIsa::Avx2 => {
+            let (wide, tail) = (RegisterBlock::Avx2Wide, RegisterBlock::Avx2Tail);
+            // Three tail blocks hold as many channels as two wide ones, so at most two.
+            let tails = (0..3)
+                .find(|k| {
+                    let rest = c_out.checked_sub(k * tail.channels());
+                    rest.is_some_and(|r| r % wide.channels() == 0)
+                })
+                .unwrap_or(0);
+            let split = c_out - tails * tail.channels();
+            repeat(wide, 0, split)
+                .chain(repeat(tail, split, c_out))
+                .collect()
+        }
+    }
+}
 
 /// Fewest output channels for the wide blockings (below, the long one takes the layer).
 const MIN_WIDE_CHANNELS: usize = 8;
@@ -89,7 +189,7 @@ const MAX_OUT_CHANNELS: usize = 64;
 /// the im2col copies are cheap next to the product (and Winograd takes the 3x3 layers).
 const MIN_TAPS: usize = 25;
 
-/// Most output channels that take the [`LONG`] blocking (the 32 → 1 heads).
+/// Most output channels that take the long blocks, [`RegisterBlock::Long`] (the 32 → 1 heads).
 const MAX_LONG_CHANNELS: usize = 4;
 
 /// True for the convolutions the direct kernel computes faster than the other kernels, on
@@ -125,16 +225,7 @@ pub(in crate::conv) fn forward_in(
     epilogue: &Epilogue,
 ) -> Vec<f32> {
     assert!(isa.on_cpu(), "the CPU has no {isa:?}");
-    let long = geo.c_out <= MAX_LONG_CHANNELS;
-    match (isa, long) {
-        (_, true) => forward_blocked::<{ LONG[0] }, { LONG[1] }>(isa, geo, x, weight, epilogue),
-        (DirectIsa::Avx512, false) => {
-            forward_blocked::<{ WIDE_AVX512[0] }, { WIDE_AVX512[1] }>(isa, geo, x, weight, epilogue)
-        }
-        (DirectIsa::Avx2, false) => {
-            forward_blocked::<{ WIDE_AVX2[0] }, { WIDE_AVX2[1] }>(isa, geo, x, weight, epilogue)
-        }
-    }
+    forward_blocked(&channel_blocks(isa, geo.c_out), geo, x, weight, epilogue)
 }
 
 /// Pixels per vector register.
@@ -204,21 +295,21 @@ fn band_rows(geo: &ConvGeometry, row_len: usize) -> usize {
     out_h.div_ceil(bands).max(1)
 }
 
-/// [`forward`] with register blocks of `C` channels × `V` vectors of pixels.
-fn forward_blocked<const C: usize, const V: usize>(
-    isa: DirectIsa,
+/// [`forward`] with the output channels in register blocks `blocks` ([`channel_blocks`]).
+fn forward_blocked(
+    blocks: &[(usize, RegisterBlock)],
     geo: &ConvGeometry,
     x: &[f32],
     weight: &[f32],
     epilogue: &Epilogue,
 ) -> Vec<f32> {
     let [out_h, _] = geo.output().expect("valid geometry");
-    let packed = pack_weights(geo, weight, C);
+    let packed = pack_weights(geo, weight, blocks);
     let len = geo.batch * geo.output_len();
     let mut out = Vec::with_capacity(len);
     let out_ptr = SharedMut(out.as_mut_ptr());
     let input_len = geo.input_len();
-    let pixels = lanes(isa) * V;
+    let pixels = blocks.first().map_or(1, |(_, block)| block.pixels());
     let row_len = RowLayout::of(geo, &(0..1), pixels).row_len();
     let bands = split_into_bands(geo.batch, out_h, band_rows(geo, row_len));
     for_each_band_chunk(bands, |bands| {
@@ -232,7 +323,7 @@ fn forward_blocked<const C: usize, const V: usize>(
                 out: out_ptr,
                 epilogue,
             };
-            accumulate_band::<C, V>(isa, geo, band, layout, padded, &packed, target);
+            accumulate_band(blocks, geo, band, layout, padded, &packed, target);
         }
     });
     // SAFETY: the bands cover every output row of every image, and each band wrote all
@@ -278,16 +369,27 @@ impl BandTarget<'_> {
     }
 }
 
-/// The weight as `[block][C_in][k_h][k_w][channels]` (channels past `C_out` zero), so that
-/// each tap's `channels` weights are one contiguous load.
-fn pack_weights(geo: &ConvGeometry, weight: &[f32], channels: usize) -> Vec<f32> {
+/// The weight as `[block][C_in][k_h][k_w][block's channels]` (channels past `C_out` zero),
+/// so that each tap's weights of a block are one contiguous run; the block from channel `f`
+/// starts at `f · C_in·k_h·k_w`.
+fn pack_weights(geo: &ConvGeometry, weight: &[f32], blocks: &[(usize, RegisterBlock)]) -> Vec<f32> {
     let taps = geo.col_rows();
-    let blocks = geo.c_out.div_ceil(channels);
-    let mut packed = vec![0.0f32; blocks * taps * channels];
-    for (o, filter) in weight.chunks_exact(taps).enumerate() {
-        let (block, lane) = (o / channels, o % channels);
-        for (tap, value) in filter.iter().enumerate() {
-            packed[(block * taps + tap) * channels + lane] = *value;
+    let end = blocks
+        .last()
+        .map_or(0, |&(first, block)| first + block.channels());
+    let mut packed = vec![0.0f32; end * taps];
+    for &(first, block) in blocks {
+        let channels = block.channels();
+        let dst = &mut packed[first * taps..][..taps * channels];
+        for (lane, filter) in weight
+            .chunks_exact(taps)
+            .skip(first)
+            .take(channels)
+            .enumerate()
+        {
+            for (tap, value) in filter.iter().enumerate() {
+                dst[tap * channels + lane] = *value;
+            }
         }
     }
     packed
@@ -347,11 +449,11 @@ fn split_into_phases(line: &[f32], stride: usize, dst: &mut [f32]) {
     }
 }
 
-/// The channel sums of one band, one register block (`C` × `16·V`) at a time, each put
-/// through the epilogue while in cache and written to the band's output rows (all channels,
-/// all columns).
-fn accumulate_band<const C: usize, const V: usize>(
-    isa: DirectIsa,
+/// The channel sums of one band, one register block at a time, each put through the
+/// epilogue while in cache and written to the band's output rows (all channels, all
+/// columns).
+fn accumulate_band(
+    blocks: &[(usize, RegisterBlock)],
     geo: &ConvGeometry,
     band: &Band,
     layout: RowLayout,
@@ -360,7 +462,9 @@ fn accumulate_band<const C: usize, const V: usize>(
     target: BandTarget,
 ) {
     let [_, out_w] = geo.output().expect("valid geometry");
-    let (taps, pixels) = (geo.col_rows(), lanes(isa) * V);
+    let taps = geo.col_rows();
+    let pixels = blocks.first().map_or(1, |(_, block)| block.pixels());
+    let most_channels = blocks.iter().map(|(_, b)| b.channels()).max().unwrap_or(1);
     let offsets = tap_offsets(geo, layout);
     // Every read stays inside `padded`: the last row's widest tap of the last pixel block.
     let last_row = (band.rows.end - 1) * geo.stride[0] - layout.first_row;
@@ -370,32 +474,32 @@ fn accumulate_band<const C: usize, const V: usize>(
         last_read + widest + pixels <= padded.len(),
         "direct conv reads past its rows"
     );
-    // One output row of the block's `C` channels, each `row_stride` long (whole pixel
-    // blocks), put through the epilogue once per channel and row.
+    // One output row of a block's channels, each `row_stride` long (whole pixel blocks), put
+    // through the epilogue once per channel and row.
     let row_stride = out_w.next_multiple_of(pixels);
-    let mut sums = vec![0.0f32; C * row_stride];
+    let mut sums = vec![0.0f32; most_channels * row_stride];
     for oy in band.rows.clone() {
         let row = (oy * geo.stride[0] - layout.first_row) * layout.row_len();
-        for block in 0..geo.c_out.div_ceil(C) {
-            let weights = &packed[block * taps * C..][..taps * C];
+        for &(first, block) in blocks {
+            let channels = block.channels();
+            let weights = &packed[first * taps..][..taps * channels];
+            let sums = &mut sums[..channels * row_stride];
             for x0 in (0..out_w).step_by(pixels) {
-                let src = &padded[row + x0..];
-                let dst = &mut sums[x0..];
-                // SAFETY: the CPU has `isa` (`forward_in`), the reads stay inside `padded`
-                // (asserted above), `weights` holds `C` values per offset, and `dst` holds `C`
-                // rows of `row_stride` from `x0`, of which `lanes·V` are written.
+                // SAFETY: `forward_in` checked that the CPU has the blocks' instruction set,
+                // the reads stay inside `padded` (asserted above), `weights` holds the
+                // block's channels per offset, and `sums` holds its channels' rows of
+                // `row_stride` from `x0`, of which `pixels` are written.
                 unsafe {
-                    match isa {
-                        DirectIsa::Avx512 => {
-                            avx512::block_sums::<C, V>(src, &offsets, weights, dst, row_stride)
-                        }
-                        DirectIsa::Avx2 => {
-                            avx2::block_sums::<C, V>(src, &offsets, weights, dst, row_stride)
-                        }
-                    }
+                    block.sums(
+                        &padded[row + x0..],
+                        &offsets,
+                        weights,
+                        &mut sums[x0..],
+                        row_stride,
+                    )
                 }
             }
-            target.write_rows(geo, [band.image, oy], block * C, row_stride, &mut sums);
+            target.write_rows(geo, [band.image, oy], first, row_stride, sums);
         }
     }
 }
@@ -491,3 +595,46 @@ register_block!(
     _mm256_fmadd_ps,
     _mm256_storeu_ps
 );
+
+#[cfg(test)]
+mod tests {
+    use super::{DirectIsa, MAX_LONG_CHANNELS, RegisterBlock, channel_blocks};
+
+    /// The blocks cover `0..C_out` in order, one pixel width per layer, and only the last
+    /// reaches past `C_out`; AVX2 pads nothing where a split into 6s and 4s exists.
+    #[test]
+    fn channel_blocks_cover_the_output_channels_once() {
+        for isa in [DirectIsa::Avx512, DirectIsa::Avx2] {
+            for c_out in 1..=64 {
+                let blocks = channel_blocks(isa, c_out);
+                let mut next = 0;
+                for (k, &(first, block)) in blocks.iter().enumerate() {
+                    assert_eq!(first, next, "{isa:?}, {c_out} channels: a gap or overlap");
+                    assert_eq!(block.pixels(), blocks[0].1.pixels());
+                    next = first + block.channels();
+                    assert!(
+                        next <= c_out || k + 1 == blocks.len(),
+                        "{isa:?}, {c_out} channels: a block before the last overhangs"
+                    );
+                }
+                assert!(next >= c_out);
+                let padding = next - c_out;
+                if isa == DirectIsa::Avx2 && c_out > MAX_LONG_CHANNELS && c_out % 2 == 0 {
+                    assert_eq!(padding, 0, "{c_out} channels split into 6s and 4s");
+                }
+                assert!(padding < blocks.last().map_or(1, |(_, b)| b.channels()));
+            }
+        }
+        let widths = |c_out| -> Vec<usize> {
+            let blocks = channel_blocks(DirectIsa::Avx2, c_out);
+            blocks.iter().map(|(_, b)| b.channels()).collect()
+        };
+        assert_eq!(widths(16), [6, 6, 4]);
+        assert_eq!(widths(32), [6, 6, 6, 6, 4, 4]);
+        assert_eq!(widths(9), [6, 6]);
+        assert_eq!(
+            channel_blocks(DirectIsa::Avx2, 3)[2].1,
+            RegisterBlock::Long(DirectIsa::Avx2)
+        );
+    }
+}

@@ -130,11 +130,14 @@ fn geometries() -> Vec<ConvGeometry> {
         reflect(g(2, 4, 8, [9, 70], [5, 5], [2, 1], [2, 2])),
         g(1, 2, 16, [6, 35], [5, 5], [1, 1], [2, 2]),
         g(2, 5, 12, [9, 70], [3, 3], [2, 2], [1, 1]),
-        // Whole channel blocks of 8 (AVX-512) and 4 (AVX2), a batch of 2, stride 2 with a
-        // mirrored border.
+        // Whole channel blocks of 8 (AVX-512) and of 6 with 4-channel tails (AVX2), a batch
+        // of 2, stride 2 with a mirrored border.
         g(2, 3, 32, [11, 45], [7, 7], [2, 2], [3, 3]), // the ResNet stem's shape
         reflect(g(1, 5, 64, [9, 30], [5, 5], [2, 2], [2, 2])),
         g(1, 4, 8, [7, 20], [5, 5], [2, 2], [2, 2]),
+        // An odd channel count: AVX2's 6-channel blocks (16 = 6 + 6 + 4 has no padding) pad
+        // the last one.
+        g(1, 3, 9, [9, 30], [5, 5], [2, 2], [2, 2]),
     ]
 }
 
@@ -162,7 +165,7 @@ fn the_test_geometries_reach_every_kernel() {
         };
         assert_eq!(
             direct(true),
-            7,
+            8,
             "forward through the direct kernel's wide blocks"
         );
         assert!(
@@ -225,7 +228,7 @@ fn direct_kernel_matches_the_direct_convolution_in_every_instruction_set() {
         }
     }
     assert!(
-        checked >= 7 * isas.len(),
+        checked >= 8 * isas.len(),
         "{checked} direct convolutions checked"
     );
 }
