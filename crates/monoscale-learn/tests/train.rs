@@ -10,6 +10,7 @@ use burn::tensor::{Device, Tensor};
 use monoscale_data::augment::AugmentParams;
 use monoscale_data::depth::read_depth_png;
 use monoscale_data::loader::{FlowMode, Loader, LoaderConfig};
+use monoscale_data::sample::Sequence;
 use monoscale_data::synth::{DatasetOptions, WorldConfig, write_dataset};
 use monoscale_learn::checkpoint::load_checkpoint;
 use monoscale_learn::infer::RunModel;
@@ -356,14 +357,9 @@ fn stage3_with_and_without(
 }
 
 /// The mean distance, metres, between the translation that `run`'s egomotion net predicts
-/// from each frame of `world`'s validation sequence to the next and the exact one: the
-/// frames no training step saw, scored against the truth itself rather than a logged batch
-/// term.
-fn validation_translation_error_m(run: &Path, world: &Path) -> f64 {
-    let opened = DataSource::Synthetic(world.to_path_buf())
-        .open(64, 128, None, false)
-        .unwrap();
-    let seq = &opened.validation[0];
+/// from each frame of `seq` (a validation sequence: frames no training step saw) to the next
+/// and the exact one, scored against the truth itself rather than a logged batch term.
+fn translation_error_m(run: &Path, seq: &Sequence) -> f64 {
     let model = RunModel::load(run, &Device::flex()).unwrap();
     let positions: Vec<usize> = (0..seq.frames.len()).collect();
     let motions = model
@@ -399,8 +395,12 @@ fn pose_supervision_pulls_the_motion_toward_the_truth() {
         20.0,
         |c, w| c.loss.pose_supervision = w,
     );
-    let supervised = validation_translation_error_m(&supervised, &world);
-    let control = validation_translation_error_m(&control, &world);
+    let opened = DataSource::Synthetic(world.clone())
+        .open(64, 128, None, false)
+        .unwrap();
+    let validation = &opened.validation[0];
+    let supervised = translation_error_m(&supervised, validation);
+    let control = translation_error_m(&control, validation);
     // Measured: 0.98 m against 1.21 m, of motions of 1.06-1.27 m a frame (the control's
     // translations stay near 0; the supervised ones reach about a fifth of the truth, and no
     // further in twice the iterations).
