@@ -400,17 +400,32 @@ fn to_vec(t: Tensor<4>) -> Result<Vec<f32>, TrainError> {
 /// or garbage result.
 fn read_values(data: TensorData) -> Result<Vec<f32>, TrainError> {
     data.try_into_vec::<f32>()
-        .map_err(|e| TrainError::BadValue {
-            what: "net output",
-            value: format!("{e:?}"),
-            expected: "f32 values",
-        })
+        .map_err(|e| TrainError::unreadable("net output", e))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use monoscale_geom::nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn a_net_output_of_another_element_type_is_an_error_that_names_it() {
+        let values = read_values(TensorData::new(vec![1.5f32, -2.0], [2])).unwrap();
+        assert_eq!(values, [1.5, -2.0]);
+        let err = read_values(TensorData::new(vec![1i64, 2], [2])).unwrap_err();
+        assert!(matches!(
+            err,
+            TrainError::Unreadable {
+                what: "net output",
+                ..
+            }
+        ));
+        let message = err.to_string();
+        assert!(
+            message.starts_with("net output could not be read as f32 values"),
+            "{message}"
+        );
+    }
 
     #[test]
     fn motions_compose_into_poses_from_the_first_frame() {

@@ -34,6 +34,15 @@ pub enum TrainError {
         /// What is expected.
         expected: &'static str,
     },
+    /// A tensor could not be read back as `f32` values (another element type, or a device
+    /// read that failed): never an empty or garbage result.
+    #[error("{what} could not be read as f32 values: {message}")]
+    Unreadable {
+        /// Which tensor.
+        what: &'static str,
+        /// Why not.
+        message: String,
+    },
     /// A run folder cannot be used for what was asked.
     #[error("{path}: {message}")]
     BadRun {
@@ -81,6 +90,14 @@ pub enum TrainError {
 }
 
 impl TrainError {
+    /// The tensor `what` could not be read back as `f32` values.
+    pub fn unreadable(what: &'static str, error: impl std::fmt::Debug) -> Self {
+        Self::Unreadable {
+            what,
+            message: format!("{error:?}"),
+        }
+    }
+
     /// An I/O error on `path`.
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         Self::Io {

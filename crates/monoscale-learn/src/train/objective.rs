@@ -448,11 +448,7 @@ pub fn plane_objective(
     let appearance = match loss.plane_appearance_weight() > 0.0 {
         true => Some(
             colour_excess(batch.targets.clone())
-                .map_err(|e| TrainError::BadValue {
-                    what: "target images",
-                    value: format!("{e:?}"),
-                    expected: "f32 values",
-                })?
+                .map_err(|e| TrainError::unreadable("target images", e))?
                 .mul_scalar(loss.plane_appearance_weight()),
         ),
         false => None,
